@@ -1,0 +1,218 @@
+"""Every physical constant of the testbed, with its unit and its source.
+
+This module is the one place where numbers that describe the physical plant
+live. The MJCF files in ``models/`` describe geometry; the scene builder
+(:mod:`pso_mujoco.scene`) writes the numbers below into the compiled model, so
+nothing here is repeated in XML.
+
+Pure Python: no mujoco import.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = [
+    "DriveParams",
+    "LOAD_CELL_RATING_N",
+    "MotorParams",
+    "OBJECTS",
+    "ObjectParams",
+    "SimParams",
+    "TABLE_I",
+    "DEFAULT_DRIVE",
+    "DEFAULT_SIM",
+    "object_params",
+]
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """Permanent-magnet DC motor, electrical and rotor constants."""
+
+    resistance: float  # R, ohm
+    inductance: float  # L, henry
+    torque_constant: float  # Km, N·m/A
+    back_emf_constant: float  # Kb, V·s/rad
+    viscous_friction: float  # B, N·m·s/rad, on the rotor
+    rotor_inertia: float  # J, kg·m²
+
+    def __post_init__(self) -> None:
+        for name in (
+            "resistance",
+            "inductance",
+            "torque_constant",
+            "back_emf_constant",
+            "viscous_friction",
+            "rotor_inertia",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"MotorParams.{name} must be finite and > 0, got {value!r}")
+
+    @property
+    def electrical_time_constant(self) -> float:
+        """L/R in seconds."""
+        return self.inductance / self.resistance
+
+    @property
+    def speed_damping(self) -> float:
+        """B·R + Km·Kb in V·N·m·s/(rad·A): the 'BR + Kb' term of the paper's eq. (1)."""
+        return self.viscous_friction * self.resistance + (
+            self.torque_constant * self.back_emf_constant
+        )
+
+    def no_load_speed(self, voltage: float) -> float:
+        """Steady free-running rotor speed in rad/s: V·Km / (B·R + Km·Kb)."""
+        return voltage * self.torque_constant / self.speed_damping
+
+    def no_load_current(self, voltage: float) -> float:
+        """Steady free-running current in A: B·ω/Km (the torque that balances B)."""
+        return self.viscous_friction * self.no_load_speed(voltage) / self.torque_constant
+
+    def stall_torque(self, voltage: float) -> float:
+        """Torque at zero speed in N·m: Km·V/R."""
+        return self.torque_constant * voltage / self.resistance
+
+
+#: Table I of the paper (PMDC motor parameters).
+TABLE_I = MotorParams(
+    resistance=2.0,  # Ω, Table I
+    inductance=0.030,  # H (30 mH), Table I
+    torque_constant=0.1,  # N·m/A, Table I
+    back_emf_constant=0.1,  # V·s/rad, Table I
+    viscous_friction=0.2,  # N·m·s/rad, Table I
+    rotor_inertia=2e-5,  # kg·m², Table I
+)
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """Lead screw and supply: the design choices argued in the README's physics section."""
+
+    lead: float  # m of carriage travel per screw revolution
+    supply_voltage: float  # V, the bang-bang amplitude ±V and the drive's limit
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lead) and self.lead > 0):
+            raise ValueError(f"DriveParams.lead must be finite and > 0 (m), got {self.lead!r}")
+        if not (math.isfinite(self.supply_voltage) and self.supply_voltage > 0):
+            raise ValueError(
+                f"DriveParams.supply_voltage must be finite and > 0 (V), got {self.supply_voltage!r}"
+            )
+
+    @property
+    def gear(self) -> float:
+        """Screw transmission ratio in rad/m: rotor angle per metre of travel, 2π/lead."""
+        return 2.0 * math.pi / self.lead
+
+    def jaw_speed(self, motor: MotorParams) -> float:
+        """No-load jaw speed in m/s at full voltage."""
+        return motor.no_load_speed(self.supply_voltage) / self.gear
+
+    def stall_force(self, motor: MotorParams) -> float:
+        """Jaw force in N at zero speed and full voltage: Km·V/R·2π/lead."""
+        return motor.stall_torque(self.supply_voltage) * self.gear
+
+
+#: 50 mm lead, 24 V supply: 46.6 mm/s no-load, 151 N stall (README, "Physics").
+DEFAULT_DRIVE = DriveParams(lead=0.050, supply_voltage=24.0)
+
+#: Load-cell rating of the paper's experiment: 15 kg (USB30 PARCELL) × 9.80665 m/s².
+LOAD_CELL_RATING_N = 15.0 * 9.80665
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Integration settings (README, "Physics": why these)."""
+
+    timestep: float  # s, physics step
+    integrator: str  # MuJoCo integrator name
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.timestep) and self.timestep > 0):
+            raise ValueError(f"SimParams.timestep must be finite and > 0 (s), got {self.timestep!r}")
+
+
+#: 0.5 ms steps: 30 per electrical time constant, two per 1 kHz control period.
+DEFAULT_SIM = SimParams(timestep=5e-4, integrator="implicitfast")
+
+
+@dataclass(frozen=True)
+class ObjectParams:
+    """A gripped object. Linear objects are a rigid pad on a spring."""
+
+    name: str
+    kind: str  # "spring" (linear pad on a slide spring) or "flex" (deformable flexcomp)
+    stiffness: float  # N/m, spring rate of the object (flex: small-strain estimate)
+    damping: float  # N·s/m, object's internal damping
+    max_compression: float  # m, the spring bottoms out beyond this (rigid stop)
+    description: str
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("spring", "flex"):
+            raise ValueError(f"ObjectParams.kind must be 'spring' or 'flex', got {self.kind!r}")
+        for name in ("stiffness", "max_compression"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"ObjectParams.{name} must be finite and > 0, got {value!r}")
+        if not (math.isfinite(self.damping) and self.damping >= 0):
+            raise ValueError(f"ObjectParams.damping must be finite and >= 0, got {self.damping!r}")
+
+
+#: The objects a user can grip. soft → nominal is the paper's 200 ↔ 1000 N/m change (Sec. V).
+OBJECTS: dict[str, ObjectParams] = {
+    obj.name: obj
+    for obj in (
+        ObjectParams(
+            name="soft",
+            kind="spring",
+            stiffness=200.0,  # N/m, the paper's changed environment (Sec. V)
+            damping=2.0,  # N·s/m, light internal damping, 0.06 % of the screw's 3158 N·s/m
+            max_compression=0.080,  # m: 16 N at the stop, beyond the 10 N command
+            description="linear spring pad, 200 N/m (paper, changed environment)",
+        ),
+        ObjectParams(
+            name="nominal",
+            kind="spring",
+            stiffness=1000.0,  # N/m, the paper's nominal environment (Sec. V, eq. 6)
+            damping=2.0,  # N·s/m
+            max_compression=0.060,  # m: 60 N at the stop
+            description="linear spring pad, 1000 N/m (paper, nominal environment)",
+        ),
+        ObjectParams(
+            name="hard",
+            kind="spring",
+            stiffness=5000.0,  # N/m, five times nominal
+            damping=2.0,  # N·s/m
+            max_compression=0.040,  # m: 200 N at the stop, above the stall force
+            description="linear spring pad, 5000 N/m",
+        ),
+        ObjectParams(
+            name="sponge",
+            kind="flex",
+            stiffness=600.0,  # N/m, small-strain slope, measured (tests/test_plant.py)
+            damping=0.0,  # N·s/m, set by the flexcomp's own damping
+            max_compression=0.060,  # m, nominal usable squeeze
+            description="deformable flexcomp sponge, stiffening with compression",
+        ),
+    )
+}
+
+
+def object_params(name: str) -> ObjectParams:
+    """The object called ``name``, with a "did you mean" on a typo."""
+    try:
+        return OBJECTS[name]
+    except KeyError:
+        raise ValueError(_unknown_name_message("object", name, OBJECTS)) from None
+
+
+def _unknown_name_message(argument: str, value: object, allowed) -> str:
+    import difflib
+
+    names = sorted(allowed)
+    close = difflib.get_close_matches(str(value), names, n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f"unknown {argument} {value!r}: expected one of {', '.join(names)}{hint}"

@@ -1,0 +1,229 @@
+"""The gripper plant: a compiled scene, its data, and named readers of its state.
+
+As dm_control's ``Physics``, :class:`Plant` only reads and writes named state
+(contact force, jaw position, motor current...) and steps the simulation; the
+controller lives elsewhere. ``with Plant.make(...) as plant:`` installs the
+motor callback (callback backend) for exactly the ``with`` block.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from pso_mujoco import motor as motor_module
+from pso_mujoco.params import ObjectParams, object_params
+from pso_mujoco.scene import GRIPPER, OBJECT, SceneConfig, load_model
+
+__all__ = ["Plant", "PlantNames", "contact_force_reference"]
+
+
+@dataclass(frozen=True)
+class PlantNames:
+    """Names of the elements the plant reads, as compiled (prefixed)."""
+
+    motor: str = GRIPPER + "motor"
+    carriage: str = GRIPPER + "carriage"
+    screw: str = GRIPPER + "screw"
+    jaw_pad: str = GRIPPER + "jaw_pad"
+    load_cell: str = GRIPPER + "load_cell"
+    encoder: str = GRIPPER + "encoder"
+    object_spring: str = OBJECT + "spring"
+
+
+NAMES = PlantNames()
+
+
+class Plant:
+    """One simulation of the gripper and an object.
+
+    Units: SI at the jaw (m, m/s, N), rad and rad/s at the rotor, A, V, s.
+    ``jaw_position`` is the closing travel from fully open (m).
+    """
+
+    def __init__(self, config: SceneConfig, *, current_update: str = "euler") -> None:
+        self.config = config
+        self.current_update = current_update
+        self.model = load_model(config)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._motor = m.actuator(NAMES.motor).id
+        self._act = int(m.actuator_actadr[self._motor])
+        carriage = m.joint(NAMES.carriage)
+        self._qpos_jaw = int(carriage.qposadr[0])
+        self._qvel_jaw = int(carriage.dofadr[0])
+        self._jaw_range = tuple(float(x) for x in carriage.range)
+        self._screw_mocap = int(m.body_mocapid[m.body(NAMES.screw).id])
+        self._touch_adr = int(m.sensor_adr[m.sensor(NAMES.load_cell).id])
+        self._encoder_adr = int(m.sensor_adr[m.sensor(NAMES.encoder).id])
+        self._spring = m.joint(NAMES.object_spring).id if config.object.kind == "spring" else -1
+        self._stack: contextlib.ExitStack | None = None
+
+    @classmethod
+    def make(cls, *, object: str | ObjectParams = "nominal", motor: str = "callback",
+             current_update: str = "euler", **config) -> Plant:
+        """A plant from an object name and keyword options of :class:`SceneConfig`."""
+        return cls(SceneConfig.make(object=object, motor=motor, **config),
+                   current_update=current_update)
+
+    # --- lifetime -----------------------------------------------------------------------
+    def __enter__(self) -> Plant:
+        if self._stack is not None:
+            raise RuntimeError("this Plant is already entered")
+        stack = contextlib.ExitStack()
+        if self.config.motor == "callback":
+            stack.enter_context(
+                motor_module.motor_callback(self.model, current_update=self.current_update)
+            )
+        self._stack = stack
+        mujoco.mj_forward(self.model, self.data)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        stack, self._stack = self._stack, None
+        if stack is not None:
+            stack.close()
+
+    @property
+    def active(self) -> bool:
+        """True inside the ``with`` block, when stepping is allowed."""
+        return self._stack is not None
+
+    # --- stepping -----------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` physics steps with the voltage held."""
+        if self._stack is None and self.config.motor == "callback":
+            raise RuntimeError("step() outside 'with plant:': the motor callback is not installed")
+        mujoco.mj_step(self.model, self.data, nstep=n)
+
+    def reset(self) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    # --- named state --------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def voltage(self) -> float:
+        """Terminal voltage command (V)."""
+        return float(self.data.ctrl[self._motor])
+
+    @voltage.setter
+    def voltage(self, value: float) -> None:
+        self.data.ctrl[self._motor] = value
+
+    @property
+    def current(self) -> float:
+        """Armature current (A): the motor actuator's activation."""
+        return float(self.data.act[self._act])
+
+    @property
+    def jaw_position(self) -> float:
+        """Closing travel of the moving jaw from fully open (m)."""
+        return float(self.data.qpos[self._qpos_jaw])
+
+    @property
+    def jaw_velocity(self) -> float:
+        """Closing speed of the moving jaw (m/s)."""
+        return float(self.data.qvel[self._qvel_jaw])
+
+    @property
+    def jaw_range(self) -> tuple[float, float]:
+        """Travel limits of the carriage (m)."""
+        return self._jaw_range
+
+    @property
+    def rotor_angle(self) -> float:
+        """Motor encoder reading: rotor angle (rad) = gear·jaw_position."""
+        return float(self.data.sensordata[self._encoder_adr])
+
+    @property
+    def rotor_speed(self) -> float:
+        """Rotor speed (rad/s)."""
+        return float(self.data.actuator_velocity[self._motor])
+
+    @property
+    def contact_force(self) -> float:
+        """Load-cell reading: normal force of the jaw on the object (N), from the touch sensor."""
+        return float(self.data.sensordata[self._touch_adr])
+
+    @property
+    def object_compression(self) -> float:
+        """Squeeze of a spring object from its rest length (m); nan for other objects."""
+        if self._spring < 0:
+            return math.nan
+        return -float(self.data.qpos[self.model.jnt_qposadr[self._spring]])
+
+    @property
+    def stiffness(self) -> float:
+        """Current spring rate of a spring object (N/m)."""
+        self._require_spring("stiffness")
+        return float(self.model.jnt_stiffness[self._spring])
+
+    # --- environment change while running ------------------------------------------------
+    def set_stiffness(self, stiffness: float) -> None:
+        """Change the spring object's stiffness (N/m) now, mid-run, without reloading."""
+        self._require_spring("set_stiffness")
+        if not (math.isfinite(stiffness) and stiffness > 0):
+            raise ValueError(f"stiffness must be finite and > 0 (N/m), got {stiffness!r}")
+        self.model.jnt_stiffness[self._spring] = stiffness
+
+    def swap_object(self, object: str | ObjectParams) -> None:
+        """Replace the spring object by another spring object (by name) mid-run.
+
+        The linear objects share one geometry, so the swap writes stiffness,
+        damping and travel into the model; the state carries on. Swapping to
+        or from the flex sponge needs a new Plant (different bodies).
+        """
+        self._require_spring("swap_object")
+        new = object if isinstance(object, ObjectParams) else object_params(object)
+        if new.kind != "spring":
+            raise ValueError(
+                f"swap_object: object {new.name!r} is a {new.kind} object; only spring objects "
+                "can be swapped in without reloading (make a new Plant)"
+            )
+        m = self.model
+        m.jnt_stiffness[self._spring] = new.stiffness
+        m.dof_damping[m.jnt_dofadr[self._spring]] = new.damping
+        m.jnt_range[self._spring] = (-new.max_compression, 0.002)
+        self.config = SceneConfig(object=new, motor=self.config.motor,
+                                  motor_params=self.config.motor_params,
+                                  drive=self.config.drive, sim=self.config.sim)
+
+    def _require_spring(self, what: str) -> None:
+        if self._spring < 0:
+            raise ValueError(f"{what}: object {self.config.object.name!r} is not a spring object")
+
+    # --- visuals ------------------------------------------------------------------------
+    def sync_screw(self) -> None:
+        """Turn the drawn lead screw to the rotor angle (call before rendering)."""
+        angle = self.rotor_angle
+        # Closing travel is along -x; a right-hand thread turns about -x as it advances.
+        self.data.mocap_quat[self._screw_mocap] = (
+            math.cos(angle / 2), -math.sin(angle / 2), 0.0, 0.0)
+
+
+def contact_force_reference(model: mujoco.MjModel, data: mujoco.MjData, geom: str) -> float:
+    """Sum of the normal forces of the contacts that involve ``geom``, by mj_contactForce.
+
+    The plain reference the load cell (touch sensor) is checked against.
+    """
+    gid = model.geom(geom).id
+    total = 0.0
+    wrench = np.zeros(6)
+    for i in range(data.ncon):
+        contact = data.contact[i]
+        if gid in (contact.geom1, contact.geom2):
+            mujoco.mj_contactForce(model, data, i, wrench)
+            total += wrench[0]
+    return total
