@@ -10,6 +10,7 @@ Pure Python: no mujoco import.
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 
@@ -25,6 +26,19 @@ __all__ = [
     "DEFAULT_SIM",
     "object_params",
 ]
+
+
+def _require_positive(argument: str, value: float, unit: str = "") -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        units = f" ({unit})" if unit else ""
+        raise ValueError(f"{argument} must be finite and > 0{units}, got {value!r}")
+
+
+def _unknown_name_message(argument: str, value: object, allowed) -> str:
+    names = sorted(allowed)
+    close = difflib.get_close_matches(str(value), names, n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f"unknown {argument} {value!r}: expected one of {', '.join(names)}{hint}"
 
 
 @dataclass(frozen=True)
@@ -47,9 +61,7 @@ class MotorParams:
             "viscous_friction",
             "rotor_inertia",
         ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"MotorParams.{name} must be finite and > 0, got {value!r}")
+            _require_positive(f"MotorParams.{name}", getattr(self, name))
 
     @property
     def electrical_time_constant(self) -> float:
@@ -95,12 +107,8 @@ class DriveParams:
     supply_voltage: float  # V, the bang-bang amplitude ±V and the drive's limit
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.lead) and self.lead > 0):
-            raise ValueError(f"DriveParams.lead must be finite and > 0 (m), got {self.lead!r}")
-        if not (math.isfinite(self.supply_voltage) and self.supply_voltage > 0):
-            raise ValueError(
-                f"DriveParams.supply_voltage must be finite and > 0 (V), got {self.supply_voltage!r}"
-            )
+        _require_positive("DriveParams.lead", self.lead, "m")
+        _require_positive("DriveParams.supply_voltage", self.supply_voltage, "V")
 
     @property
     def gear(self) -> float:
@@ -132,11 +140,16 @@ class SimParams:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.timestep) and self.timestep > 0):
-            raise ValueError(f"SimParams.timestep must be finite and > 0 (s), got {self.timestep!r}")
+            raise ValueError(
+                f"SimParams.timestep must be finite and > 0 (s), got {self.timestep!r}"
+            )
 
 
-#: 0.5 ms steps: 30 per electrical time constant, two per 1 kHz control period.
-DEFAULT_SIM = SimParams(timestep=5e-4, integrator="implicitfast")
+#: 0.5 ms steps: 30 per electrical time constant, two per 1 kHz control period. MuJoCo's
+#: Euler integrator treats joint (and reflected screw) damping implicitly, which is what
+#: the 0.1 ms mechanical pole needs; unlike implicitfast it adds no velocity derivative of
+#: the native dcmotor's force, so the two motor backends integrate alike (README, Physics).
+DEFAULT_SIM = SimParams(timestep=5e-4, integrator="euler")
 
 
 @dataclass(frozen=True)
@@ -153,10 +166,8 @@ class ObjectParams:
     def __post_init__(self) -> None:
         if self.kind not in ("spring", "flex"):
             raise ValueError(f"ObjectParams.kind must be 'spring' or 'flex', got {self.kind!r}")
-        for name in ("stiffness", "max_compression"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"ObjectParams.{name} must be finite and > 0, got {value!r}")
+        _require_positive("ObjectParams.stiffness", self.stiffness, "N/m")
+        _require_positive("ObjectParams.max_compression", self.max_compression, "m")
         if not (math.isfinite(self.damping) and self.damping >= 0):
             raise ValueError(f"ObjectParams.damping must be finite and >= 0, got {self.damping!r}")
 
@@ -207,12 +218,3 @@ def object_params(name: str) -> ObjectParams:
         return OBJECTS[name]
     except KeyError:
         raise ValueError(_unknown_name_message("object", name, OBJECTS)) from None
-
-
-def _unknown_name_message(argument: str, value: object, allowed) -> str:
-    import difflib
-
-    names = sorted(allowed)
-    close = difflib.get_close_matches(str(value), names, n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    return f"unknown {argument} {value!r}: expected one of {', '.join(names)}{hint}"

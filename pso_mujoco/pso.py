@@ -24,9 +24,9 @@ clamp ``|v_d| <= (upper_d - lower_d) / velocity_divisor``: the paper gives no
 other use for it and this is the usual way a range-relative ``vmax`` is set.
 
 Boundary rule ("absorbing wall"): after the position update every coordinate
-that left the box is clipped back onto the wall and the velocity component that
-pushed it out is set to zero, so the particle rests on the wall until the
-attractors pull it back inside.
+that left the box (or landed exactly on its wall) is clipped onto the wall and
+the velocity component that took it there is set to zero, so the particle rests
+on the wall until the attractors pull it back inside.
 
 Log space: with ``log_space=True`` the swarm flies in ``log10`` coordinates
 (the (m, b, k) box [0.01, 1000] spans five decades, and a uniform search would
@@ -116,9 +116,7 @@ class PSOConfig:
         try:
             t = operator.index(iteration)
         except TypeError:
-            raise ValueError(
-                f"iteration must be an integer >= 0, got {iteration!r}"
-            ) from None
+            raise ValueError(f"iteration must be an integer >= 0, got {iteration!r}") from None
         if isinstance(iteration, bool) or t < 0:
             raise ValueError(f"iteration must be an integer >= 0, got {iteration!r}")
         last = self.iterations - 1
@@ -374,9 +372,14 @@ class ParticleSwarm:
         self._best_cost = math.inf
 
     def _to_parameters(self, x: np.ndarray) -> np.ndarray:
-        """Search space -> parameter space, clipped so rounding in 10**x never leaves the box."""
-        params = np.power(10.0, x) if self._config.log_space else x.copy()
-        return np.clip(params, self._lower, self._upper)
+        """Search space -> parameter space (a copy; never a view of the swarm state)."""
+        if not self._config.log_space:
+            return x.copy()  # already inside the box: the boundary rule clips every move
+        # 10**log10(b) can miss b by an ulp either way (e.g. b = 0.3, 7.7 or 400): clip so
+        # nothing lies outside the box, and snap particles on a wall to the exact bound.
+        params = np.clip(np.power(10.0, x), self._lower, self._upper)
+        params = np.where(x <= self._lo, self._lower, params)
+        return np.where(x >= self._hi, self._upper, params)
 
     def _validate_costs(self, costs: ArrayLike) -> np.ndarray:
         expected = (self._config.particles,)
@@ -414,9 +417,11 @@ class ParticleSwarm:
         v = inertia * self._v + cfg.c1 * r1 * (own - self._x) + cfg.c2 * r2 * (leader - self._x)
         v = np.clip(v, -self._vmax, self._vmax)
         x = self._x + v
-        outside = (x < self._lo) | (x > self._hi)
+        # Inclusive comparison: a coordinate that lands exactly on the wall is absorbed
+        # too, so "on the wall after a move" always means "zero velocity there".
+        at_wall = (x <= self._lo) | (x >= self._hi)
         self._x = np.clip(x, self._lo, self._hi)
-        self._v = np.where(outside, 0.0, v)
+        self._v = np.where(at_wall, 0.0, v)
 
 
 def fitness_from_cost(cost: ArrayLike, *, w1: float = 1.0) -> np.ndarray | float:
