@@ -29,11 +29,13 @@
       <geom type="box" contype="0" conaffinity="0" group="2" density="0"/>
       <default class="jaw_pad">
         <!-- contype 1 / conaffinity 2: the jaw touches objects (contype 2, conaffinity 1)
-             and nothing else. solref 2 ms = 4 physics steps of 0.5 ms (MuJoCo asks for
-             at least 2); solimp 0.99 makes the contact about 1e6 N/m stiff, 200 times
-             the hardest object, so the jaw cannot tunnel at stall force (tests/test_plant.py). -->
+             and nothing else. solref 2 ms = 4 physics steps of 0.5 ms (MuJoCo asks for at
+             least 2). solimp 0.9-0.95 keeps the contact about 5e5 N/m stiff (1 % of series
+             compliance on the 5000 N/m object, tests/test_plant.py) and, unlike a near-hard
+             0.99, lets the pad follow the jaw without chattering on and off under
+             closed-loop control. -->
         <geom contype="1" conaffinity="2" group="3" condim="1" priority="1"
-              solref="0.002 1" solimp="0.99 0.99 0.001" rgba="0.25 0.25 0.3 1"/>
+              solref="0.002 1" solimp="0.9 0.95 0.001" rgba="0.25 0.25 0.3 1"/>
       </default>
     </default>
   </default>

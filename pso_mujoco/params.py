@@ -173,6 +173,9 @@ class ObjectParams:
 
 
 #: The objects a user can grip. soft → nominal is the paper's 200 ↔ 1000 N/m change (Sec. V).
+#: Each spring object's damping gives its 50 g pad a damping ratio of 0.7: a foam-like,
+#: well-damped object. With light damping (ζ ≈ 0.1) the rigid pad rings at √(k/m_pad)
+#: (23 Hz on nominal) and bounces off the jaw, which a real compliant object does not.
 OBJECTS: dict[str, ObjectParams] = {
     obj.name: obj
     for obj in (
@@ -180,7 +183,7 @@ OBJECTS: dict[str, ObjectParams] = {
             name="soft",
             kind="spring",
             stiffness=200.0,  # N/m, the paper's changed environment (Sec. V)
-            damping=2.0,  # N·s/m, light internal damping, 0.06 % of the screw's 3158 N·s/m
+            damping=4.43,  # N·s/m = 2·0.7·√(k·m_pad), m_pad = 0.05 kg: ζ = 0.7 (see below)
             max_compression=0.080,  # m: 16 N at the stop, beyond the 10 N command
             description="linear spring pad, 200 N/m (paper, changed environment)",
         ),
@@ -188,7 +191,7 @@ OBJECTS: dict[str, ObjectParams] = {
             name="nominal",
             kind="spring",
             stiffness=1000.0,  # N/m, the paper's nominal environment (Sec. V, eq. 6)
-            damping=2.0,  # N·s/m
+            damping=9.90,  # N·s/m = 2·0.7·√(k·m_pad): ζ = 0.7
             max_compression=0.060,  # m: 60 N at the stop
             description="linear spring pad, 1000 N/m (paper, nominal environment)",
         ),
@@ -196,7 +199,7 @@ OBJECTS: dict[str, ObjectParams] = {
             name="hard",
             kind="spring",
             stiffness=5000.0,  # N/m, five times nominal
-            damping=2.0,  # N·s/m
+            damping=22.1,  # N·s/m = 2·0.7·√(k·m_pad): ζ = 0.7
             max_compression=0.040,  # m: 200 N at the stop, above the stall force
             description="linear spring pad, 5000 N/m",
         ),

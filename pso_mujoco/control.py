@@ -1,0 +1,322 @@
+"""The paper's hybrid force controller: bang-bang outside the error band, impedance inside.
+
+Pure numpy, no mujoco: every law works on arrays of shape ``(n,)``, one entry
+per simulation, so the same code drives one plant (n = 1, inside
+``mjcb_control``) or a whole swarm (between ``mujoco.batch`` calls). All state
+lives in preallocated arrays that are updated in place: a control tick
+allocates nothing.
+
+Signals, per control tick of period h (s):
+
+* ``e = F_command − F_measured`` (N), the force error;
+* ``θ``, the encoder angle (rad); the jaw travel is ``p = θ / N`` with N the
+  screw gear (rad/m).
+
+**Bang-bang (paper, Sec. IV)**, in the paper's order::
+
+    IF e > E_U: u = +V   ELSE IF e < E_L: u = −V   ELSE: impedance
+
+**Indirect impedance (paper, Sec. I and III; default)**. The outer loop is an
+admittance that turns the force error into a jaw set-point offset x_r (m)::
+
+    m ẍ_r + b ẋ_r + k x_r = e,        p_ref = p_anchor + x_r
+
+integrated by backward Euler, which is stable for every (m, b, k) in the PSO
+box (b/m reaches 1e5 1/s, far beyond what explicit Euler at 1 kHz survives)::
+
+    v' = (m v + h (e − k x)) / (m + b h + k h²),   x' = x + h v'
+
+The inner loop is a PD position servo on the encoder with velocity feed-forward::
+
+    u = clip(Kp (N p_ref − θ) + Kd (N v_ref − ω̂), −V, V)
+
+where ω̂ is the encoder's backward difference through a first-order low-pass
+filter. At steady state the admittance leaves ``e = k x_r``: with the
+environment's stiffness K_env the residual error is a fraction k/(k + K_env)
+of the error at band entry, so the optimiser is free to trade k against speed.
+
+**Bumpless entry.** Each time the error enters the band from bang-bang (or the
+controller enters force mode), the admittance starts from the plant: anchor =
+the measured travel, x_r = 0, v_ref = the measured jaw speed. The servo's first
+output is then Kd·(N v_ref − ω̂) = 0: no position step and no velocity step is
+asked of the jaw.
+
+**Direct impedance (option, ``form="direct"``)**: eq. (2) read literally on
+the force error, ``u = clip(m ë + b ė + k e, −V, V)`` (V, with m, b, k in V·s²/N,
+V·s/N, V/N), derivatives from the filtered error.
+
+**Position mode.** Where ``force_mode`` is False the servo tracks
+``position_target`` (m); the grip cycle uses it to open the jaw.
+
+**Safety.** A measured force above ``force_limit`` cuts the drive (u = 0) and
+latches ``tripped`` until :meth:`HybridForceController.clear_trip`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pso_mujoco.params import (
+    DEFAULT_DRIVE,
+    LOAD_CELL_RATING_N,
+    TABLE_I,
+    MotorParams,
+    _require_positive,
+    _unknown_name_message,
+)
+
+__all__ = [
+    "FORMS",
+    "ControllerConfig",
+    "HybridForceController",
+    "bang_bang",
+    "inner_loop_gains",
+]
+
+FORMS = ("indirect", "direct")
+
+
+def inner_loop_gains(
+    *, motor: MotorParams = TABLE_I, bandwidth: float = 60.0, damping_ratio: float = 0.8
+) -> tuple[float, float]:
+    """PD gains (Kp V/rad, Kd V·s/rad) placing the free-motion servo's poles.
+
+    With the 0.1 ms mechanical pole neglected, θ/V = K0 / (s (τ s + 1)) where
+    K0 = Km/(B R + Km Kb) (rad/s per V) and τ = J R + B L over B R + Km Kb, the
+    slow electrical pole. PD control gives τ s² + (1 + K0 Kd) s + K0 Kp, so
+    ωn² = K0 Kp / τ and 2 ζ ωn = (1 + K0 Kd) / τ.
+    """
+    _require_positive("bandwidth", bandwidth, "rad/s")
+    _require_positive("damping_ratio", damping_ratio)
+    k0 = motor.torque_constant / motor.speed_damping
+    tau = (motor.rotor_inertia * motor.resistance + motor.viscous_friction * motor.inductance) / (
+        motor.speed_damping
+    )
+    kp = tau * bandwidth**2 / k0
+    kd = max(0.0, (2.0 * damping_ratio * bandwidth * tau - 1.0) / k0)
+    return kp, kd
+
+
+_DEFAULT_KP, _DEFAULT_KD = inner_loop_gains()
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Settings of the hybrid controller (the paper's values where it gives them)."""
+
+    control_period: float = 1e-3  # s: 1 kHz, 15 samples per electrical time constant
+    supply_voltage: float = DEFAULT_DRIVE.supply_voltage  # V, bang-bang ±V and the clamp
+    error_upper: float = 2.0  # N, E_U (paper, Sec. V)
+    error_lower: float = -2.0  # N, E_L (paper, Sec. V)
+    bang_bang: bool = True  # False: the pure-impedance baseline
+    form: str = "indirect"  # "indirect" (admittance + servo) or "direct" (eq. 2 on e)
+    gear: float = DEFAULT_DRIVE.gear  # rad/m, encoder angle per metre of jaw travel
+    kp: float = _DEFAULT_KP  # V/rad, servo: 60 rad/s, ζ 0.8 (inner_loop_gains)
+    kd: float = _DEFAULT_KD  # V·s/rad
+    velocity_cutoff: float = 100.0  # Hz, low-pass on the encoder's difference
+    error_cutoff: float = 100.0  # Hz, low-pass on the force error's derivatives (direct)
+    force_limit: float = LOAD_CELL_RATING_N  # N, drive cut above this (load-cell rating)
+
+    def __post_init__(self) -> None:
+        for name, unit in (("control_period", "s"), ("supply_voltage", "V"), ("gear", "rad/m"),
+                           ("velocity_cutoff", "Hz"), ("error_cutoff", "Hz"),
+                           ("force_limit", "N")):
+            _require_positive(f"ControllerConfig.{name}", getattr(self, name), unit)
+        for name in ("kp", "kd"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"ControllerConfig.{name} must be finite and >= 0, got {value!r}")
+        if not (math.isfinite(self.error_lower) and math.isfinite(self.error_upper)
+                and self.error_lower < 0 < self.error_upper):
+            raise ValueError(
+                "ControllerConfig error band must satisfy error_lower < 0 < error_upper, got "
+                f"error_lower={self.error_lower!r}, error_upper={self.error_upper!r}"
+            )
+        if self.form not in FORMS:
+            raise ValueError(_unknown_name_message("form", self.form, FORMS))
+
+
+def bang_bang(error: np.ndarray, *, lower: float, upper: float, voltage: float) -> np.ndarray:
+    """The paper's bang-bang law, with 0 where the error is inside [lower, upper].
+
+    IF error > upper: +V, ELSE IF error < lower: −V, ELSE (band): 0 here, the
+    impedance controller's output in :class:`HybridForceController`.
+    """
+    error = np.asarray(error, dtype=float)
+    return np.where(error > upper, voltage, np.where(error < lower, -voltage, 0.0))
+
+
+def _smoothing(cutoff_hz: float, period: float) -> float:
+    """Coefficient a of y += a (x − y): the exact discrete first-order low-pass."""
+    return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * period)
+
+
+class HybridForceController:
+    """The hybrid controller for ``n`` simulations at once (arrays of shape (n,))."""
+
+    def __init__(self, *, config: ControllerConfig = ControllerConfig(), n: int = 1) -> None:
+        if not (isinstance(n, int) and n >= 1):
+            raise ValueError(f"n (number of simulations) must be an int >= 1, got {n!r}")
+        self.config = config
+        self.n = n
+        self._a_velocity = _smoothing(config.velocity_cutoff, config.control_period)
+        self._a_error = _smoothing(config.error_cutoff, config.control_period)
+        z = np.zeros
+        # Impedance parameters (m, b, k), one set per simulation.
+        self.mass, self.damping, self.stiffness = np.ones(n), np.ones(n), np.ones(n)
+        # Commands.
+        self.force_mode = np.ones(n, dtype=bool)  # False: position servo to position_target
+        self.position_target = z(n)  # m
+        # State.
+        self.in_band = z(n, dtype=bool)  # impedance active (False: bang-bang or position)
+        self.tripped = z(n, dtype=bool)
+        self.anchor, self.offset, self.offset_rate = z(n), z(n), z(n)  # m, m, m/s
+        self.speed = z(n)  # rad/s, filtered encoder speed ω̂
+        self.last_angle = z(n)  # rad
+        self.error, self.error_rate, self.error_accel = z(n), z(n), z(n)  # filtered e, ė, ë
+        self.voltage = z(n)  # V, the output
+        # Scratch buffers for in-place arithmetic.
+        self._t = [z(n) for _ in range(4)]
+        self._mask = [z(n, dtype=bool) for _ in range(4)]
+
+    # --- setup -----------------------------------------------------------------------
+    def set_impedance(self, mass, damping, stiffness) -> None:
+        """Set (m, b, k) for every simulation (scalars or arrays of shape (n,))."""
+        for name, value, target in (("mass", mass, self.mass), ("damping", damping, self.damping),
+                                    ("stiffness", stiffness, self.stiffness)):
+            values = np.broadcast_to(np.asarray(value, dtype=float), (self.n,))
+            if not np.all(np.isfinite(values) & (values > 0)):
+                raise ValueError(f"impedance {name} must be finite and > 0, got {value!r}")
+            target[:] = values
+
+    def reset(self, angle) -> None:
+        """Start from rest at encoder ``angle`` (rad): filters settled, no impedance state."""
+        self.last_angle[:] = angle
+        for array in (self.speed, self.offset, self.offset_rate, self.error, self.error_rate,
+                      self.error_accel, self.voltage):
+            array[:] = 0.0
+        self.anchor[:] = self.last_angle / self.config.gear
+        self.in_band[:] = False
+        self.tripped[:] = False
+
+    def clear_trip(self) -> None:
+        self.tripped[:] = False
+
+    # --- one control tick --------------------------------------------------------------
+    def update(self, force_command, force, angle) -> np.ndarray:
+        """One tick: sampled force (N) and encoder angle (rad) in, voltage (V) out.
+
+        Returns ``self.voltage`` (updated in place).
+        """
+        cfg, h = self.config, self.config.control_period
+        t0, t1, t2, t3 = self._t
+        error, speed = self.error, self.speed
+        # Encoder speed: backward difference, low-pass filtered.
+        np.subtract(angle, self.last_angle, out=t0)
+        t0 /= h
+        t0 -= speed
+        t0 *= self._a_velocity
+        speed += t0
+        self.last_angle[:] = angle
+        # Force error and its filtered derivatives (used by the direct form).
+        np.subtract(force_command, force, out=t0)
+        self._filter_derivatives(t0, h)
+        # Mode selection, in the paper's order.
+        above, below, band, _ = self._mask
+        np.greater(error, cfg.error_upper, out=above)
+        np.less(error, cfg.error_lower, out=below)
+        if cfg.bang_bang:
+            np.logical_or(above, below, out=band)
+            np.logical_not(band, out=band)
+        else:
+            band[:] = True
+        band &= self.force_mode
+        self._enter_band(band, angle)
+        self.in_band[:] = band
+        # Impedance output where in band (both forms computed vectorised, then selected).
+        if cfg.form == "indirect":
+            self._admittance(t0, h)
+            np.add(self.anchor, self.offset, out=t1)  # p_ref
+            self._servo(t1, self.offset_rate, angle, out=t2)
+        else:
+            self._direct(out=t2)
+        # Position mode: servo to the target, no velocity feed-forward.
+        t3[:] = 0.0
+        self._servo(self.position_target, t3, angle, out=t3)
+        out = self.voltage
+        np.copyto(out, t3)
+        np.copyto(out, t2, where=band)
+        if cfg.bang_bang:
+            np.copyto(out, cfg.supply_voltage, where=above & self.force_mode)
+            np.copyto(out, -cfg.supply_voltage, where=below & self.force_mode)
+        np.clip(out, -cfg.supply_voltage, cfg.supply_voltage, out=out)
+        # Safety: cut the drive above the force limit, and keep it cut.
+        np.greater(force, cfg.force_limit, out=above)
+        self.tripped |= above
+        np.copyto(out, 0.0, where=self.tripped)
+        return out
+
+    def _filter_derivatives(self, raw_error: np.ndarray, h: float) -> None:
+        """Filtered e, ė, ë: each stage a first-order low-pass of the previous difference."""
+        a = self._a_error
+        t1 = self._t[1]
+        previous_error = t1
+        np.copyto(previous_error, self.error)
+        # error <- raw (the load cell's own filter, if any, lives in the sensor model)
+        np.copyto(self.error, raw_error)
+        t2 = self._t[2]
+        np.subtract(self.error, previous_error, out=t2)
+        t2 /= h
+        np.copyto(previous_error, self.error_rate)
+        t2 -= self.error_rate
+        t2 *= a
+        self.error_rate += t2
+        np.subtract(self.error_rate, previous_error, out=t2)
+        t2 /= h
+        t2 -= self.error_accel
+        t2 *= a
+        self.error_accel += t2
+
+    def _enter_band(self, band: np.ndarray, angle) -> None:
+        """Bumpless entry: where the impedance switches on, start it from the plant."""
+        entering = self._mask[3]
+        np.logical_not(self.in_band, out=entering)
+        entering &= band
+        if not entering.any():
+            return
+        gear = self.config.gear
+        np.copyto(self.anchor, np.broadcast_to(angle, (self.n,)) / gear, where=entering)
+        np.copyto(self.offset, 0.0, where=entering)
+        np.copyto(self.offset_rate, self.speed / gear, where=entering)
+
+    def _admittance(self, scratch: np.ndarray, h: float) -> None:
+        """Backward-Euler step of m ẍ + b ẋ + k x = e, in place on (offset, offset_rate)."""
+        m, b, k = self.mass, self.damping, self.stiffness
+        x, v = self.offset, self.offset_rate
+        # v' = (m v + h (e − k x)) / (m + b h + k h²)
+        np.multiply(k, x, out=scratch)
+        np.subtract(self.error, scratch, out=scratch)
+        scratch *= h
+        numerator = scratch
+        numerator += m * v
+        v[:] = numerator / (m + b * h + k * (h * h))
+        x += h * v
+
+    def _servo(self, position, rate, angle, *, out: np.ndarray) -> np.ndarray:
+        """u = Kp (N p − θ) + Kd (N ṗ − ω̂)."""
+        cfg = self.config
+        np.multiply(position, cfg.gear, out=out)
+        out -= angle
+        out *= cfg.kp
+        out += cfg.kd * (cfg.gear * rate - self.speed)
+        return out
+
+    def _direct(self, *, out: np.ndarray) -> np.ndarray:
+        """u = m ë + b ė + k e on the filtered force error."""
+        np.multiply(self.stiffness, self.error, out=out)
+        out += self.damping * self.error_rate
+        out += self.mass * self.error_accel
+        return out

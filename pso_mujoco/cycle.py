@@ -1,0 +1,177 @@
+"""One grip cycle, the tuner's evaluation window: open, close, hold (pure numpy).
+
+A cycle runs on a plant that is already running, as on hardware:
+
+1. **open**: the servo takes the jaw to ``open_position`` (m of travel) and
+   waits until it is there and at rest;
+2. **close**: force mode with the command ``force_command`` (N); the hybrid
+   controller closes at full voltage until the error enters [E_L, E_U];
+3. **hold**: ``hold_time`` seconds from that first entry into the band.
+
+The cost of the cycle is the paper's ISE, ∫e² dt, over the hold phase. The
+close phase is reported too, but not scored: it is bang-bang at full voltage
+whatever (m, b, k) are, so its ISE (about 10 N² s on the soft object) is the
+same for every particle and would only bury the differences the swarm must
+see. Vectorised over ``n`` simulations like the controller.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from pso_mujoco.control import HybridForceController
+from pso_mujoco.params import _require_positive
+
+__all__ = ["CycleMetrics", "GripCycle", "GripCycleRunner", "Phase"]
+
+
+class Phase(IntEnum):
+    OPENING = 0
+    CLOSING = 1
+    HOLDING = 2
+    DONE = 3  # hold finished; force control goes on until the next cycle starts
+
+
+@dataclass(frozen=True)
+class GripCycle:
+    force_command: float = 10.0  # N, the paper's test command
+    open_position: float = 0.005  # m of travel: a 5 mm gap before a spring object's face
+    hold_time: float = 1.0  # s, from the first entry into the error band
+    close_timeout: float = 5.0  # s: without reaching the band the hold starts anyway
+    open_timeout: float = 4.0  # s: the longest opening (soft object: about 1.3 s)
+    open_tolerance: float = 2e-4  # m, "at the open position"
+    rest_speed: float = 2e-3  # m/s, "at rest"
+
+    def __post_init__(self) -> None:
+        for name, unit in (("force_command", "N"), ("hold_time", "s"), ("close_timeout", "s"),
+                           ("open_timeout", "s"), ("open_tolerance", "m"), ("rest_speed", "m/s")):
+            _require_positive(f"GripCycle.{name}", getattr(self, name), unit)
+        if not (math.isfinite(self.open_position) and self.open_position >= 0):
+            raise ValueError(
+                f"GripCycle.open_position must be finite and >= 0 (m), got {self.open_position!r}"
+            )
+
+
+@dataclass(frozen=True)
+class CycleMetrics:
+    """What one cycle measured, per simulation (arrays of shape (n,))."""
+
+    ise: np.ndarray  # N²·s, ∫e² over the hold phase: the cost
+    close_ise: np.ndarray  # N²·s, ∫e² over the close phase (not scored)
+    peak_force: np.ndarray  # N, highest load-cell reading in the cycle
+    max_abs_error: np.ndarray  # N, over close and hold
+    bangbang_fraction: np.ndarray  # share of force-mode ticks spent in bang-bang
+    reached_band: np.ndarray  # bool: the error entered the band before close_timeout
+    tripped: np.ndarray  # bool: the force limit cut the drive
+
+
+class GripCycleRunner:
+    """Sequences grip cycles for ``n`` simulations around one controller."""
+
+    def __init__(self, *, cycle: GripCycle, controller: HybridForceController) -> None:
+        self.cycle = cycle
+        self.controller = controller
+        n = controller.n
+        self.n = n
+        self.phase = np.full(n, Phase.DONE, dtype=np.int8)
+        self.phase_time = np.zeros(n)  # s in the present phase
+        self.command = np.zeros(n)  # N, force command given to the controller
+        self._ise, self._close_ise = np.zeros(n), np.zeros(n)
+        self._peak, self._max_error = np.zeros(n), np.zeros(n)
+        self._force_ticks, self._bangbang_ticks = np.zeros(n), np.zeros(n)
+        self._reached = np.zeros(n, dtype=bool)
+        self._error = np.zeros(n)
+        self._tmp = np.zeros(n)
+
+    def start(self, which=None) -> None:
+        """Begin a new cycle (for all simulations, or where ``which`` is True)."""
+        which = np.ones(self.n, dtype=bool) if which is None else np.asarray(which, dtype=bool)
+        self.phase[which] = Phase.OPENING
+        self.phase_time[which] = 0.0
+        for array in (self._ise, self._close_ise, self._peak, self._max_error,
+                      self._force_ticks, self._bangbang_ticks):
+            array[which] = 0.0
+        self._reached[which] = False
+        self.controller.position_target[which] = self.cycle.open_position
+        self.controller.force_mode[which] = False
+        self.command[which] = 0.0
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.phase == Phase.DONE
+
+    def tick(self, force, angle) -> np.ndarray:
+        """One control tick: sampled force and angle in, voltage out (in place)."""
+        controller, cycle = self.controller, self.cycle
+        h = controller.config.control_period
+        voltage = controller.update(self.command, force, angle)
+        self.phase_time += h
+        phase = self.phase
+        scoring = phase == Phase.CLOSING
+        holding = phase == Phase.HOLDING
+        # Metrics over close and hold.
+        active = scoring | holding
+        np.subtract(self.command, force, out=self._error)
+        np.multiply(self._error, self._error, out=self._tmp)
+        self._tmp *= h
+        self._close_ise += np.where(scoring, self._tmp, 0.0)
+        self._ise += np.where(holding, self._tmp, 0.0)
+        np.maximum(self._peak, force, out=self._peak)
+        np.maximum(self._max_error, np.where(active, np.abs(self._error), 0.0),
+                   out=self._max_error)
+        self._force_ticks += active
+        self._bangbang_ticks += active & ~controller.in_band
+        self._advance(force, angle)
+        return voltage
+
+    def _advance(self, force, angle) -> None:
+        controller, cycle = self.controller, self.cycle
+        phase = self.phase
+        # open -> close: at the open position and at rest, or out of time.
+        opening = phase == Phase.OPENING
+        if opening.any():
+            travel = np.asarray(angle) / controller.config.gear
+            speed = controller.speed / controller.config.gear
+            there = (np.abs(travel - cycle.open_position) < cycle.open_tolerance) & (
+                np.abs(speed) < cycle.rest_speed)
+            go = opening & (there | (self.phase_time >= cycle.open_timeout))
+            if go.any():
+                phase[go] = Phase.CLOSING
+                self.phase_time[go] = 0.0
+                controller.force_mode[go] = True
+                self.command[go] = cycle.force_command
+        # close -> hold: first entry into the error band, or out of time.
+        closing = phase == Phase.CLOSING
+        if closing.any():
+            cfg = controller.config
+            error = self.command - np.asarray(force)
+            in_band = (error <= cfg.error_upper) & (error >= cfg.error_lower)
+            entered = closing & in_band
+            self._reached |= entered
+            go = entered | (closing & (self.phase_time >= cycle.close_timeout))
+            if go.any():
+                phase[go] = Phase.HOLDING
+                self.phase_time[go] = 0.0
+        holding = phase == Phase.HOLDING
+        finished = holding & (self.phase_time >= cycle.hold_time - 1e-12)
+        # A force-limit trip ends the cycle at once: the drive stays cut until cleared.
+        finished |= controller.tripped & (phase != Phase.DONE)
+        if finished.any():
+            phase[finished] = Phase.DONE
+
+    def metrics(self) -> CycleMetrics:
+        """The present (or last) cycle's measurements, as copies."""
+        ticks = np.maximum(self._force_ticks, 1.0)
+        return CycleMetrics(
+            ise=self._ise.copy(),
+            close_ise=self._close_ise.copy(),
+            peak_force=self._peak.copy(),
+            max_abs_error=self._max_error.copy(),
+            bangbang_fraction=self._bangbang_ticks / ticks,
+            reached_band=self._reached.copy(),
+            tripped=self.controller.tripped.copy(),
+        )

@@ -1,0 +1,128 @@
+"""The controller inside the physics step: ``mjcb_control`` with sample-and-hold.
+
+MuJoCo calls ``mjcb_control`` at every physics step, before it computes the
+step's actuation. Every ``control_period / timestep`` steps the handler
+samples the load cell and encoder from ``d.sensordata`` (which MuJoCo filled at
+the previous step: a one-physics-step sampling delay, 0.5 ms, like a real
+sampler), runs one controller tick and writes the voltage to ``d.ctrl``; in
+between the voltage is held. ``with InStepControl(plant, tick=...)`` installs
+the handler for exactly the block, for that plant's ``MjData`` only.
+
+The runner is anything with ``tick(force, angle) -> voltage`` on arrays of
+shape (1,), a ``command`` array (N) and a ``controller``
+(:class:`~pso_mujoco.control.HybridForceController`): a
+:class:`~pso_mujoco.cycle.GripCycleRunner`, for instance.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from pso_mujoco import callbacks
+from pso_mujoco.control import HybridForceController
+from pso_mujoco.plant import NAMES, Plant
+from pso_mujoco.sensors import SensorModel, Sensors
+
+__all__ = ["InStepControl", "Trace"]
+
+
+
+class Runner(Protocol):
+    command: np.ndarray
+    controller: HybridForceController
+
+    def tick(self, force: np.ndarray, angle: np.ndarray) -> np.ndarray: ...
+
+
+class Trace:
+    """A bounded recording of control ticks (preallocated; stops when full)."""
+
+    FIELDS = ("t", "force", "command", "voltage", "angle", "in_band")
+
+    def __init__(self, capacity: int) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity!r}")
+        self._rows = np.zeros((capacity, len(self.FIELDS)))
+        self.size = 0
+
+    def append(self, *values: float) -> None:
+        if self.size < len(self._rows):
+            self._rows[self.size] = values
+            self.size += 1
+
+    @property
+    def full(self) -> bool:
+        return self.size == len(self._rows)
+
+    def clear(self) -> None:
+        self.size = 0
+
+    def column(self, name: str) -> np.ndarray:
+        return self._rows[: self.size, self.FIELDS.index(name)].copy()
+
+
+class InStepControl:
+    """Runs ``runner.tick`` inside mj_step at the controller's period."""
+
+    def __init__(self, plant: Plant, *, runner: Runner, sensors: SensorModel = SensorModel(),
+                 rng: np.random.Generator | None = None) -> None:
+        control_period = runner.controller.config.control_period
+        ratio = control_period / plant.timestep
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                f"control_period must be a whole number of physics steps ({plant.timestep} s), "
+                f"got {control_period!r} s"
+            )
+        self.plant = plant
+        self.ratio = int(round(ratio))
+        self.runner = runner
+        self.sensors = Sensors(model=sensors, period=control_period, n=1, rng=rng)
+        self.trace: Trace | None = None
+        m = plant.model
+        self._force_adr = int(m.sensor_adr[m.sensor(NAMES.load_cell).id])
+        self._angle_adr = int(m.sensor_adr[m.sensor(NAMES.encoder).id])
+        self._motor = int(m.actuator(NAMES.motor).id)
+        self._raw_force = np.zeros(1)
+        self._raw_angle = np.zeros(1)
+        self._countdown = 0
+        self._stack: contextlib.ExitStack | None = None
+
+    def __enter__(self) -> InStepControl:
+        if not self.plant.active:
+            raise RuntimeError("enter the Plant ('with plant:') before its InStepControl")
+        stack = contextlib.ExitStack()
+        stack.enter_context(callbacks.control_owner(self.plant.data, self._control))
+        self._stack = stack
+        self._countdown = 0
+        return self
+
+    def __exit__(self, *exc) -> None:
+        stack, self._stack = self._stack, None
+        if stack is not None:
+            stack.close()
+
+    def record(self, capacity: int) -> Trace:
+        """Start recording every control tick into a new bounded trace."""
+        self.trace = Trace(capacity)
+        return self.trace
+
+    def _control(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        if self._countdown:
+            self._countdown -= 1
+            return
+        self._countdown = self.ratio - 1
+        sensordata = d.sensordata
+        self._raw_force[0] = sensordata[self._force_adr]
+        self._raw_angle[0] = sensordata[self._angle_adr]
+        force, angle = self.sensors.sample(self._raw_force, self._raw_angle)
+        runner = self.runner
+        voltage = runner.tick(force, angle)
+        d.ctrl[self._motor] = voltage[0]
+        trace = self.trace
+        if trace is not None:
+            trace.append(d.time, force[0], runner.command[0], voltage[0], angle[0],
+                         runner.controller.in_band[0])

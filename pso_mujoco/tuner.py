@@ -1,0 +1,267 @@
+"""Online PSO tuning of (m, b, k) on a running plant, one grip cycle per particle.
+
+As on hardware, the particles are evaluated one after another on the same
+simulation, with no reset between them: each grip cycle opens the jaw from
+wherever the previous one left it (see :mod:`pso_mujoco.cycle`).
+
+**Adaptation.** A swarm's memories (personal and global bests) were measured
+in the environment of their time. From the second iteration on, the tuner
+first re-runs the global best for one cycle. If that fresh ISE is worse than
+the remembered one by more than ``degrade_tolerance`` (25 % by default; a
+nominal → soft change makes it about 5× worse), the environment has changed:
+every memory is cleared (:meth:`ParticleSwarm.forget`) and the swarm goes on
+from where its particles are, now learning the new environment. Otherwise the
+remembered best is kept (or lowered, if the fresh cycle did better), so the
+global-best ISE never increases while the environment stays the same.
+
+**Safety.** A cycle in which the force limit tripped, the state stopped being
+finite or MuJoCo raised a warning scores fitness 0 (ISE = inf); the trip is
+reported in the cycle's result and the iteration report, and the next cycle
+starts by opening the jaw.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from pso_mujoco.control import ControllerConfig, HybridForceController
+from pso_mujoco.cycle import GripCycle, GripCycleRunner
+from pso_mujoco.plant import Plant
+from pso_mujoco.pso import ParticleSwarm, PSOConfig, fitness_from_cost
+from pso_mujoco.sensors import SensorModel
+from pso_mujoco.stepcontrol import InStepControl
+
+__all__ = [
+    "CycleResult",
+    "ImpedanceParams",
+    "IterationReport",
+    "OnlineTuner",
+    "TunerConfig",
+]
+
+
+@dataclass(frozen=True)
+class ImpedanceParams:
+    """Impedance parameters. Indirect form: m in kg, b in N·s/m, k in N/m (at the jaw)."""
+
+    m: float
+    b: float
+    k: float
+
+    def __post_init__(self) -> None:
+        for name in ("m", "b", "k"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"ImpedanceParams.{name} must be finite and > 0, got {value!r}")
+
+    @classmethod
+    def from_array(cls, values) -> ImpedanceParams:
+        m, b, k = (float(v) for v in values)
+        return cls(m=m, b=b, k=k)
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.m, self.b, self.k)
+
+
+@dataclass(frozen=True)
+class TunerConfig:
+    pso: PSOConfig = PSOConfig()  # the paper's swarm: 24 particles, w 1.0 → 0.6, c 2.1
+    lower: float = 0.01  # lower bound of m, b and k (paper, Sec. V)
+    upper: float = 1000.0  # upper bound of m, b and k (paper, Sec. V)
+    w1: float = 1.0  # fitness weight: f = 1 / (w1 ∫e² dt)
+    reevaluate_best: bool = True  # re-run the global best each iteration (adaptation)
+    degrade_tolerance: float = 0.25  # forget memories when the fresh best is this much worse
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.lower) and math.isfinite(self.upper)
+                and 0 < self.lower < self.upper):
+            raise ValueError(
+                f"TunerConfig bounds must satisfy 0 < lower < upper, got lower={self.lower!r}, "
+                f"upper={self.upper!r}"
+            )
+        if not (math.isfinite(self.w1) and self.w1 > 0):
+            raise ValueError(f"TunerConfig.w1 must be finite and > 0, got {self.w1!r}")
+        if not (math.isfinite(self.degrade_tolerance) and self.degrade_tolerance >= 0):
+            raise ValueError(
+                "TunerConfig.degrade_tolerance must be finite and >= 0, got "
+                f"{self.degrade_tolerance!r}"
+            )
+
+
+@dataclass(frozen=True)
+class CycleResult:
+    """One grip cycle on the running plant."""
+
+    params: ImpedanceParams
+    ise: float  # N²·s over the hold phase (inf if the cycle failed)
+    close_ise: float  # N²·s over the close phase
+    peak_force: float  # N
+    max_abs_error: float  # N over close and hold
+    bangbang_fraction: float  # share of force-mode time in bang-bang
+    reached_band: bool
+    tripped: bool  # force limit exceeded: the drive was cut
+    failed: str  # "" or why the cycle scored 0 ("force limit", "non-finite state", warning)
+    start_time: float  # s, simulation time at the cycle's start
+    duration: float  # s of simulation
+
+    @property
+    def cost(self) -> float:
+        return math.inf if self.failed else self.ise
+
+
+@dataclass(frozen=True)
+class IterationReport:
+    iteration: int  # 0-based
+    inertia: float
+    best_cost: float  # N²·s, global-best ISE after this iteration
+    best_fitness: float  # 1 / (w1 · best_cost)
+    best: ImpedanceParams | None
+    bangbang_fraction: float  # over this iteration's cycles
+    peak_force: float  # N, highest force in this iteration's cycles
+    trips: int  # cycles cut by the force limit
+    failures: int  # cycles that scored 0 for any reason
+    forgot: bool  # memories cleared: the re-run best had degraded
+    reevaluated_cost: float | None  # fresh ISE of the previous best, if re-run
+    costs: np.ndarray = field(repr=False)  # (particles,) ISE of each particle
+    sim_time: float = 0.0  # s, simulation time at the end of the iteration
+
+
+class OnlineTuner:
+    """PSO over (m, b, k), evaluated cycle by cycle on one running plant.
+
+    Use inside the plant's ``with`` block::
+
+        with Plant.make(object="nominal") as plant, OnlineTuner(plant=plant, rng=rng) as tuner:
+            reports = tuner.run(12)
+    """
+
+    def __init__(self, *, plant: Plant, rng: np.random.Generator,
+                 controller: ControllerConfig | None = None, cycle: GripCycle = GripCycle(),
+                 config: TunerConfig = TunerConfig(), sensors: SensorModel = SensorModel()) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {rng!r}")
+        self.plant = plant
+        self.config = config
+        self.cycle = cycle
+        drive = plant.config.drive
+        controller = controller or ControllerConfig(supply_voltage=drive.supply_voltage,
+                                                    gear=drive.gear)
+        self.controller = HybridForceController(config=controller, n=1)
+        self.runner = GripCycleRunner(cycle=cycle, controller=self.controller)
+        self.control = InStepControl(plant, runner=self.runner, sensors=sensors, rng=rng)
+        bounds = np.full(3, config.lower), np.full(3, config.upper)
+        self.swarm = ParticleSwarm(lower=bounds[0], upper=bounds[1], config=config.pso, rng=rng)
+        self._chunk = max(1, int(round(0.01 / plant.timestep)))  # check every 10 ms
+        self._max_cycle_time = cycle.open_timeout + cycle.close_timeout + cycle.hold_time + 1.0
+        self.cycles_run = 0
+
+    def __enter__(self) -> OnlineTuner:
+        self.control.__enter__()
+        self.controller.reset(self.plant.rotor_angle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.control.__exit__(*exc)
+
+    # --- cycles --------------------------------------------------------------------------
+    def run_cycle(self, params: ImpedanceParams) -> CycleResult:
+        """One grip cycle with ``params`` on the running plant."""
+        if self.control._stack is None:
+            raise RuntimeError("run_cycle() outside 'with OnlineTuner(...)'")
+        plant, runner = self.plant, self.runner
+        self.controller.clear_trip()
+        self.controller.set_impedance(params.m, params.b, params.k)
+        warnings_before = _warning_count(plant.data)
+        start = plant.time
+        runner.start()
+        failed = ""
+        while not runner.done[0]:
+            plant.step(self._chunk)
+            if plant.time - start > self._max_cycle_time:
+                failed = "cycle did not finish"
+                break
+        if not np.all(np.isfinite(plant.data.qpos)) or not np.all(np.isfinite(plant.data.act)):
+            failed = "non-finite state"
+        elif _warning_count(plant.data) > warnings_before:
+            failed = "MuJoCo warning"
+        metrics = runner.metrics()
+        tripped = bool(metrics.tripped[0])
+        if tripped:
+            failed = "force limit"
+        self.cycles_run += 1
+        return CycleResult(
+            params=params, ise=float(metrics.ise[0]), close_ise=float(metrics.close_ise[0]),
+            peak_force=float(metrics.peak_force[0]),
+            max_abs_error=float(metrics.max_abs_error[0]),
+            bangbang_fraction=float(metrics.bangbang_fraction[0]),
+            reached_band=bool(metrics.reached_band[0]), tripped=tripped, failed=failed,
+            start_time=start, duration=plant.time - start,
+        )
+
+    # --- PSO -----------------------------------------------------------------------------
+    def step_iteration(self, on_cycle: Callable[[CycleResult], None] | None = None
+                       ) -> IterationReport:
+        """Evaluate every particle once (after re-running the best); move the swarm."""
+        swarm = self.swarm
+        forgot, fresh = False, None
+        results: list[CycleResult] = []
+        if self.config.reevaluate_best and swarm.best_position is not None:
+            check = self.run_cycle(ImpedanceParams.from_array(swarm.best_position))
+            results.append(check)
+            fresh = check.cost
+            if fresh > swarm.best_cost * (1.0 + self.config.degrade_tolerance):
+                swarm.forget()
+                forgot = True
+            elif fresh < swarm.best_cost:
+                swarm.update_best_cost(fresh)
+            if on_cycle:
+                on_cycle(check)
+        positions = swarm.ask()
+        costs = np.empty(len(positions))
+        for i, row in enumerate(positions):
+            result = self.run_cycle(ImpedanceParams.from_array(row))
+            costs[i] = result.cost
+            results.append(result)
+            if on_cycle:
+                on_cycle(result)
+        snapshot = swarm.tell(costs)
+        best = swarm.best_position
+        return IterationReport(
+            iteration=snapshot.iteration, inertia=snapshot.inertia, best_cost=swarm.best_cost,
+            best_fitness=float(fitness_from_cost(swarm.best_cost, w1=self.config.w1)),
+            best=None if best is None else ImpedanceParams.from_array(best),
+            bangbang_fraction=float(np.mean([r.bangbang_fraction for r in results])),
+            peak_force=max(r.peak_force for r in results),
+            trips=sum(r.tripped for r in results),
+            failures=sum(bool(r.failed) for r in results),
+            forgot=forgot, reevaluated_cost=fresh, costs=costs, sim_time=self.plant.time,
+        )
+
+    def run(self, iterations: int, *, on_iteration: Callable[[IterationReport], None] | None = None,
+            before_iteration: Callable[[int], None] | None = None) -> list[IterationReport]:
+        """Run ``iterations`` PSO iterations; returns their reports."""
+        if not (isinstance(iterations, int) and iterations >= 1):
+            raise ValueError(f"iterations must be an int >= 1, got {iterations!r}")
+        reports = []
+        for index in range(iterations):
+            if before_iteration:
+                before_iteration(index)
+            report = self.step_iteration()
+            reports.append(report)
+            if on_iteration:
+                on_iteration(report)
+        return reports
+
+    @property
+    def best(self) -> ImpedanceParams | None:
+        best = self.swarm.best_position
+        return None if best is None else ImpedanceParams.from_array(best)
+
+
+def _warning_count(data: mujoco.MjData) -> int:
+    return int(sum(w.number for w in data.warning))
