@@ -72,7 +72,11 @@ __all__ = [
     "FORMS",
     "ControllerConfig",
     "HybridForceController",
+    "ScalarHybridForceController",
+    "admittance_step",
     "bang_bang",
+    "direct_voltage",
+    "servo_voltage",
     "inner_loop_gains",
 ]
 
@@ -154,8 +158,30 @@ def _smoothing(cutoff_hz: float, period: float) -> float:
     return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * period)
 
 
+# --- the laws, written once for floats and arrays alike ------------------------------------
+def admittance_step(m, b, k, offset, rate, error, h):
+    """Backward-Euler step of m ẍ + b ẋ + k x = e: returns (x', ẋ')."""
+    rate = (m * rate + h * (error - k * offset)) / (m + b * h + k * (h * h))
+    return offset + h * rate, rate
+
+
+def servo_voltage(kp, kd, gear, position, rate, angle, speed):
+    """Inner PD loop on the encoder: Kp (N p − θ) + Kd (N ṗ − ω̂), in V."""
+    return kp * (gear * position - angle) + kd * (gear * rate - speed)
+
+
+def direct_voltage(m, b, k, error, error_rate, error_accel):
+    """Eq. (2) read on the force error: m ë + b ė + k e, in V."""
+    return k * error + b * error_rate + m * error_accel
+
+
 class HybridForceController:
-    """The hybrid controller for ``n`` simulations at once (arrays of shape (n,))."""
+    """The hybrid controller for ``n`` simulations at once (arrays of shape (n,)).
+
+    The reference implementation, and the one :mod:`pso_mujoco.batch` steps.
+    :class:`ScalarHybridForceController` is its fast path for one plant inside
+    ``mjcb_control``; tests hold the two to the same outputs.
+    """
 
     def __init__(self, *, config: ControllerConfig = ControllerConfig(), n: int = 1) -> None:
         if not (isinstance(n, int) and n >= 1):
@@ -176,11 +202,8 @@ class HybridForceController:
         self.anchor, self.offset, self.offset_rate = z(n), z(n), z(n)  # m, m, m/s
         self.speed = z(n)  # rad/s, filtered encoder speed ω̂
         self.last_angle = z(n)  # rad
-        self.error, self.error_rate, self.error_accel = z(n), z(n), z(n)  # filtered e, ė, ë
+        self.error, self.error_rate, self.error_accel = z(n), z(n), z(n)  # e, filtered ė, ë
         self.voltage = z(n)  # V, the output
-        # Scratch buffers for in-place arithmetic.
-        self._t = [z(n) for _ in range(4)]
-        self._mask = [z(n, dtype=bool) for _ in range(4)]
 
     # --- setup -----------------------------------------------------------------------
     def set_impedance(self, mass, damping, stiffness) -> None:
@@ -212,111 +235,130 @@ class HybridForceController:
         Returns ``self.voltage`` (updated in place).
         """
         cfg, h = self.config, self.config.control_period
-        t0, t1, t2, t3 = self._t
-        error, speed = self.error, self.speed
-        # Encoder speed: backward difference, low-pass filtered.
-        np.subtract(angle, self.last_angle, out=t0)
-        t0 /= h
-        t0 -= speed
-        t0 *= self._a_velocity
-        speed += t0
+        angle = np.broadcast_to(np.asarray(angle, dtype=float), (self.n,))
+        force = np.broadcast_to(np.asarray(force, dtype=float), (self.n,))
+        # Encoder speed: backward difference through a low-pass filter.
+        self.speed += self._a_velocity * ((angle - self.last_angle) / h - self.speed)
         self.last_angle[:] = angle
-        # Force error and its filtered derivatives (used by the direct form).
-        np.subtract(force_command, force, out=t0)
-        self._filter_derivatives(t0, h)
-        # Mode selection, in the paper's order.
-        above, below, band, _ = self._mask
-        np.greater(error, cfg.error_upper, out=above)
-        np.less(error, cfg.error_lower, out=below)
-        if cfg.bang_bang:
-            np.logical_or(above, below, out=band)
-            np.logical_not(band, out=band)
-        else:
-            band[:] = True
-        band &= self.force_mode
-        self._enter_band(band, angle)
+        # Force error and its filtered derivatives (the direct form uses them).
+        error = force_command - force
+        rate = (error - self.error) / h
+        accel = (rate - self.error_rate) / h
+        self.error_accel += self._a_error * (accel - self.error_accel)
+        self.error_rate += self._a_error * (rate - self.error_rate)
+        self.error[:] = error
+        # Mode, in the paper's order: e > E_U → +V, else e < E_L → −V, else impedance.
+        above = error > cfg.error_upper
+        below = error < cfg.error_lower
+        band = self.force_mode & ~(above | below) if cfg.bang_bang else self.force_mode.copy()
+        # Bumpless entry: the impedance starts from the plant's position and speed.
+        entering = band & ~self.in_band
+        if entering.any():
+            self.anchor[entering] = angle[entering] / cfg.gear
+            self.offset[entering] = 0.0
+            self.offset_rate[entering] = self.speed[entering] / cfg.gear
         self.in_band[:] = band
-        # Impedance output where in band (both forms computed vectorised, then selected).
         if cfg.form == "indirect":
-            self._admittance(t0, h)
-            np.add(self.anchor, self.offset, out=t1)  # p_ref
-            self._servo(t1, self.offset_rate, angle, out=t2)
+            offset, offset_rate = admittance_step(self.mass, self.damping, self.stiffness,
+                                                  self.offset, self.offset_rate, error, h)
+            self.offset[:] = np.where(band, offset, self.offset)
+            self.offset_rate[:] = np.where(band, offset_rate, self.offset_rate)
+            impedance = servo_voltage(cfg.kp, cfg.kd, cfg.gear, self.anchor + self.offset,
+                                      self.offset_rate, angle, self.speed)
         else:
-            self._direct(out=t2)
-        # Position mode: servo to the target, no velocity feed-forward.
-        t3[:] = 0.0
-        self._servo(self.position_target, t3, angle, out=t3)
-        out = self.voltage
-        np.copyto(out, t3)
-        np.copyto(out, t2, where=band)
+            impedance = direct_voltage(self.mass, self.damping, self.stiffness, error,
+                                       self.error_rate, self.error_accel)
+        position = servo_voltage(cfg.kp, cfg.kd, cfg.gear, self.position_target, 0.0, angle,
+                                 self.speed)
+        out = np.where(band, impedance, position)
         if cfg.bang_bang:
-            np.copyto(out, cfg.supply_voltage, where=above & self.force_mode)
-            np.copyto(out, -cfg.supply_voltage, where=below & self.force_mode)
-        np.clip(out, -cfg.supply_voltage, cfg.supply_voltage, out=out)
+            out = np.where(self.force_mode & above, cfg.supply_voltage, out)
+            out = np.where(self.force_mode & below, -cfg.supply_voltage, out)
+        np.clip(out, -cfg.supply_voltage, cfg.supply_voltage, out=self.voltage)
         # Safety: cut the drive above the force limit, and keep it cut.
-        np.greater(force, cfg.force_limit, out=above)
-        self.tripped |= above
-        np.copyto(out, 0.0, where=self.tripped)
-        return out
+        self.tripped |= force > cfg.force_limit
+        self.voltage[self.tripped] = 0.0
+        return self.voltage
 
-    def _filter_derivatives(self, raw_error: np.ndarray, h: float) -> None:
-        """Filtered e, ė, ë: each stage a first-order low-pass of the previous difference."""
-        a = self._a_error
-        t1 = self._t[1]
-        previous_error = t1
-        np.copyto(previous_error, self.error)
-        # error <- raw (the load cell's own filter, if any, lives in the sensor model)
-        np.copyto(self.error, raw_error)
-        t2 = self._t[2]
-        np.subtract(self.error, previous_error, out=t2)
-        t2 /= h
-        np.copyto(previous_error, self.error_rate)
-        t2 -= self.error_rate
-        t2 *= a
-        self.error_rate += t2
-        np.subtract(self.error_rate, previous_error, out=t2)
-        t2 /= h
-        t2 -= self.error_accel
-        t2 *= a
-        self.error_accel += t2
 
-    def _enter_band(self, band: np.ndarray, angle) -> None:
-        """Bumpless entry: where the impedance switches on, start it from the plant."""
-        entering = self._mask[3]
-        np.logical_not(self.in_band, out=entering)
-        entering &= band
-        if not entering.any():
-            return
-        gear = self.config.gear
-        np.copyto(self.anchor, np.broadcast_to(angle, (self.n,)) / gear, where=entering)
-        np.copyto(self.offset, 0.0, where=entering)
-        np.copyto(self.offset_rate, self.speed / gear, where=entering)
+class ScalarHybridForceController:
+    """:class:`HybridForceController` for one plant, on Python floats.
 
-    def _admittance(self, scratch: np.ndarray, h: float) -> None:
-        """Backward-Euler step of m ẍ + b ẋ + k x = e, in place on (offset, offset_rate)."""
-        m, b, k = self.mass, self.damping, self.stiffness
-        x, v = self.offset, self.offset_rate
-        # v' = (m v + h (e − k x)) / (m + b h + k h²)
-        np.multiply(k, x, out=scratch)
-        np.subtract(self.error, scratch, out=scratch)
-        scratch *= h
-        numerator = scratch
-        numerator += m * v
-        v[:] = numerator / (m + b * h + k * (h * h))
-        x += h * v
+    The fast path inside ``mjcb_control``: a numpy call costs about a
+    microsecond whatever the array's size, and a tick is some fifty of them;
+    on floats the tick costs a few microseconds. Same laws (the functions
+    above), same state, same outputs (tests/test_control.py).
+    """
 
-    def _servo(self, position, rate, angle, *, out: np.ndarray) -> np.ndarray:
-        """u = Kp (N p − θ) + Kd (N ṗ − ω̂)."""
+    __slots__ = ("config", "_a_velocity", "_a_error", "mass", "damping", "stiffness",
+                 "force_mode", "position_target", "in_band", "tripped", "anchor", "offset",
+                 "offset_rate", "speed", "last_angle", "error", "error_rate", "error_accel",
+                 "voltage")
+
+    def __init__(self, *, config: ControllerConfig = ControllerConfig()) -> None:
+        self.config = config
+        self._a_velocity = _smoothing(config.velocity_cutoff, config.control_period)
+        self._a_error = _smoothing(config.error_cutoff, config.control_period)
+        self.mass = self.damping = self.stiffness = 1.0
+        self.force_mode = True
+        self.position_target = 0.0
+        self.reset(0.0)
+
+    def set_impedance(self, mass: float, damping: float, stiffness: float) -> None:
+        for name, value in (("mass", mass), ("damping", damping), ("stiffness", stiffness)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"impedance {name} must be finite and > 0, got {value!r}")
+        self.mass, self.damping, self.stiffness = float(mass), float(damping), float(stiffness)
+
+    def reset(self, angle: float) -> None:
+        self.last_angle = float(angle)
+        self.speed = self.offset = self.offset_rate = 0.0
+        self.error = self.error_rate = self.error_accel = self.voltage = 0.0
+        self.anchor = self.last_angle / self.config.gear
+        self.in_band = self.tripped = False
+
+    def clear_trip(self) -> None:
+        self.tripped = False
+
+    def update(self, force_command: float, force: float, angle: float) -> float:
         cfg = self.config
-        np.multiply(position, cfg.gear, out=out)
-        out -= angle
-        out *= cfg.kp
-        out += cfg.kd * (cfg.gear * rate - self.speed)
-        return out
-
-    def _direct(self, *, out: np.ndarray) -> np.ndarray:
-        """u = m ë + b ė + k e on the filtered force error."""
-        np.multiply(self.stiffness, self.error, out=out)
-        out += self.damping * self.error_rate
-        out += self.mass * self.error_accel
+        h = cfg.control_period
+        self.speed += self._a_velocity * ((angle - self.last_angle) / h - self.speed)
+        self.last_angle = angle
+        error = force_command - force
+        rate = (error - self.error) / h
+        accel = (rate - self.error_rate) / h
+        self.error_accel += self._a_error * (accel - self.error_accel)
+        self.error_rate += self._a_error * (rate - self.error_rate)
+        self.error = error
+        above = error > cfg.error_upper
+        below = error < cfg.error_lower
+        band = self.force_mode and not (cfg.bang_bang and (above or below))
+        if band and not self.in_band:
+            self.anchor = angle / cfg.gear
+            self.offset = 0.0
+            self.offset_rate = self.speed / cfg.gear
+        self.in_band = band
+        if band:
+            if cfg.form == "indirect":
+                self.offset, self.offset_rate = admittance_step(
+                    self.mass, self.damping, self.stiffness, self.offset, self.offset_rate,
+                    error, h)
+                out = servo_voltage(cfg.kp, cfg.kd, cfg.gear, self.anchor + self.offset,
+                                    self.offset_rate, angle, self.speed)
+            else:
+                out = direct_voltage(self.mass, self.damping, self.stiffness, error,
+                                     self.error_rate, self.error_accel)
+        elif self.force_mode:  # bang-bang (band is False only through above or below)
+            out = cfg.supply_voltage if above else -cfg.supply_voltage
+        else:
+            out = servo_voltage(cfg.kp, cfg.kd, cfg.gear, self.position_target, 0.0, angle,
+                                self.speed)
+        limit = cfg.supply_voltage
+        out = limit if out > limit else (-limit if out < -limit else out)
+        if force > cfg.force_limit:
+            self.tripped = True
+        if self.tripped:
+            out = 0.0
+        self.voltage = out
         return out

@@ -23,10 +23,10 @@ from enum import IntEnum
 
 import numpy as np
 
-from pso_mujoco.control import HybridForceController
+from pso_mujoco.control import HybridForceController, ScalarHybridForceController
 from pso_mujoco.params import _require_positive
 
-__all__ = ["CycleMetrics", "GripCycle", "GripCycleRunner", "Phase"]
+__all__ = ["CycleMetrics", "GripCycle", "GripCycleRunner", "Phase", "ScalarGripCycleRunner"]
 
 
 class Phase(IntEnum):
@@ -34,6 +34,10 @@ class Phase(IntEnum):
     CLOSING = 1
     HOLDING = 2
     DONE = 3  # hold finished; force control goes on until the next cycle starts
+
+
+# Plain ints for the hot paths (an IntEnum attribute lookup costs a microsecond).
+_OPENING, _CLOSING, _HOLDING, _DONE = (int(p) for p in Phase)
 
 
 @dataclass(frozen=True)
@@ -70,14 +74,18 @@ class CycleMetrics:
 
 
 class GripCycleRunner:
-    """Sequences grip cycles for ``n`` simulations around one controller."""
+    """Sequences grip cycles for ``n`` simulations around one controller.
+
+    The reference implementation (and batch mode's); :class:`ScalarGripCycleRunner`
+    is the one-plant fast path, held to the same results by the tests.
+    """
 
     def __init__(self, *, cycle: GripCycle, controller: HybridForceController) -> None:
         self.cycle = cycle
         self.controller = controller
         n = controller.n
         self.n = n
-        self.phase = np.full(n, Phase.DONE, dtype=np.int8)
+        self.phase = np.full(n, _DONE, dtype=np.int8)
         self.phase_time = np.zeros(n)  # s in the present phase
         self.command = np.zeros(n)  # N, force command given to the controller
         self._ise, self._close_ise = np.zeros(n), np.zeros(n)
@@ -90,7 +98,7 @@ class GripCycleRunner:
     def start(self, which=None) -> None:
         """Begin a new cycle (for all simulations, or where ``which`` is True)."""
         which = np.ones(self.n, dtype=bool) if which is None else np.asarray(which, dtype=bool)
-        self.phase[which] = Phase.OPENING
+        self.phase[which] = _OPENING
         self.phase_time[which] = 0.0
         for array in (self._ise, self._close_ise, self._peak, self._max_error,
                       self._force_ticks, self._bangbang_ticks):
@@ -102,17 +110,17 @@ class GripCycleRunner:
 
     @property
     def done(self) -> np.ndarray:
-        return self.phase == Phase.DONE
+        return self.phase == _DONE
 
     def tick(self, force, angle) -> np.ndarray:
         """One control tick: sampled force and angle in, voltage out (in place)."""
-        controller, cycle = self.controller, self.cycle
+        controller = self.controller
         h = controller.config.control_period
         voltage = controller.update(self.command, force, angle)
         self.phase_time += h
         phase = self.phase
-        scoring = phase == Phase.CLOSING
-        holding = phase == Phase.HOLDING
+        scoring = phase == _CLOSING
+        holding = phase == _HOLDING
         # Metrics over close and hold.
         active = scoring | holding
         np.subtract(self.command, force, out=self._error)
@@ -132,7 +140,7 @@ class GripCycleRunner:
         controller, cycle = self.controller, self.cycle
         phase = self.phase
         # open -> close: at the open position and at rest, or out of time.
-        opening = phase == Phase.OPENING
+        opening = phase == _OPENING
         if opening.any():
             travel = np.asarray(angle) / controller.config.gear
             speed = controller.speed / controller.config.gear
@@ -140,12 +148,12 @@ class GripCycleRunner:
                 np.abs(speed) < cycle.rest_speed)
             go = opening & (there | (self.phase_time >= cycle.open_timeout))
             if go.any():
-                phase[go] = Phase.CLOSING
+                phase[go] = _CLOSING
                 self.phase_time[go] = 0.0
                 controller.force_mode[go] = True
                 self.command[go] = cycle.force_command
         # close -> hold: first entry into the error band, or out of time.
-        closing = phase == Phase.CLOSING
+        closing = phase == _CLOSING
         if closing.any():
             cfg = controller.config
             error = self.command - np.asarray(force)
@@ -154,14 +162,14 @@ class GripCycleRunner:
             self._reached |= entered
             go = entered | (closing & (self.phase_time >= cycle.close_timeout))
             if go.any():
-                phase[go] = Phase.HOLDING
+                phase[go] = _HOLDING
                 self.phase_time[go] = 0.0
-        holding = phase == Phase.HOLDING
+        holding = phase == _HOLDING
         finished = holding & (self.phase_time >= cycle.hold_time - 1e-12)
         # A force-limit trip ends the cycle at once: the drive stays cut until cleared.
-        finished |= controller.tripped & (phase != Phase.DONE)
+        finished |= controller.tripped & (phase != _DONE)
         if finished.any():
-            phase[finished] = Phase.DONE
+            phase[finished] = _DONE
 
     def metrics(self) -> CycleMetrics:
         """The present (or last) cycle's measurements, as copies."""
@@ -174,4 +182,90 @@ class GripCycleRunner:
             bangbang_fraction=self._bangbang_ticks / ticks,
             reached_band=self._reached.copy(),
             tripped=self.controller.tripped.copy(),
+        )
+
+
+class ScalarGripCycleRunner:
+    """:class:`GripCycleRunner` for one plant, on Python floats (the in-step fast path)."""
+
+    def __init__(self, *, cycle: GripCycle, controller: ScalarHybridForceController) -> None:
+        self.cycle = cycle
+        self.controller = controller
+        self.phase = _DONE
+        self.phase_time = 0.0
+        self.command = 0.0
+        self._clear()
+
+    def _clear(self) -> None:
+        self._ise = self._close_ise = self._peak = self._max_error = 0.0
+        self._force_ticks = self._bangbang_ticks = 0
+        self._reached = False
+
+    def start(self) -> None:
+        self.phase = _OPENING
+        self.phase_time = 0.0
+        self._clear()
+        self.controller.position_target = self.cycle.open_position
+        self.controller.force_mode = False
+        self.command = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.phase == _DONE
+
+    def tick(self, force: float, angle: float) -> float:
+        controller = self.controller
+        h = controller.config.control_period
+        voltage = controller.update(self.command, force, angle)
+        self.phase_time += h
+        phase = self.phase
+        error = self.command - force
+        if force > self._peak:
+            self._peak = force
+        if phase == _CLOSING or phase == _HOLDING:
+            square = error * error * h
+            if phase == _CLOSING:
+                self._close_ise += square
+            else:
+                self._ise += square
+            if abs(error) > self._max_error:
+                self._max_error = abs(error)
+            self._force_ticks += 1
+            if not controller.in_band:
+                self._bangbang_ticks += 1
+        self._advance(force, angle)
+        return voltage
+
+    def _advance(self, force: float, angle: float) -> None:
+        controller, cycle = self.controller, self.cycle
+        if self.phase == _OPENING:
+            gear = controller.config.gear
+            there = (abs(angle / gear - cycle.open_position) < cycle.open_tolerance
+                     and abs(controller.speed / gear) < cycle.rest_speed)
+            if there or self.phase_time >= cycle.open_timeout:
+                self.phase = _CLOSING
+                self.phase_time = 0.0
+                controller.force_mode = True
+                self.command = cycle.force_command
+        if self.phase == _CLOSING:
+            cfg = controller.config
+            error = self.command - force
+            entered = cfg.error_lower <= error <= cfg.error_upper
+            self._reached = self._reached or entered
+            if entered or self.phase_time >= cycle.close_timeout:
+                self.phase = _HOLDING
+                self.phase_time = 0.0
+        if self.phase == _HOLDING and self.phase_time >= cycle.hold_time - 1e-12:
+            self.phase = _DONE
+        if controller.tripped and self.phase != _DONE:
+            self.phase = _DONE
+
+    def metrics(self) -> CycleMetrics:
+        """The present (or last) cycle's measurements, as arrays of shape (1,)."""
+        ticks = max(self._force_ticks, 1)
+        return CycleMetrics(
+            ise=np.array([self._ise]), close_ise=np.array([self._close_ise]),
+            peak_force=np.array([self._peak]), max_abs_error=np.array([self._max_error]),
+            bangbang_fraction=np.array([self._bangbang_ticks / ticks]),
+            reached_band=np.array([self._reached]), tripped=np.array([self.controller.tripped]),
         )

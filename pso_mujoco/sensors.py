@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SensorModel", "Sensors"]
+__all__ = ["ScalarSensors", "SensorModel", "Sensors"]
 
 
 @dataclass(frozen=True)
@@ -92,3 +92,30 @@ class Sensors:
         else:
             self.angle[:] = raw_angle
         return self.force, self.angle
+
+
+class ScalarSensors:
+    """:class:`Sensors` for one simulation, on Python floats (the in-step fast path)."""
+
+    def __init__(self, *, model: SensorModel, period: float,
+                 rng: np.random.Generator | None = None) -> None:
+        self._vector = Sensors(model=model, period=period, n=1, rng=rng)
+        self.model = model
+        self.rng = rng
+        self._alpha = self._vector._alpha
+        self._count = self._vector._count
+        self.force = 0.0
+        self._primed = False
+
+    def sample(self, raw_force: float, raw_angle: float) -> tuple[float, float]:
+        model = self.model
+        measured = raw_force
+        if model.force_noise > 0:
+            measured += model.force_noise * float(self.rng.standard_normal())
+        if self._alpha < 1.0 and self._primed:
+            self.force += self._alpha * (measured - self.force)
+        else:
+            self.force = measured
+        self._primed = True
+        angle = math.floor(raw_angle / self._count) * self._count if self._count else raw_angle
+        return self.force, angle

@@ -8,10 +8,10 @@ sampler), runs one controller tick and writes the voltage to ``d.ctrl``; in
 between the voltage is held. ``with InStepControl(plant, tick=...)`` installs
 the handler for exactly the block, for that plant's ``MjData`` only.
 
-The runner is anything with ``tick(force, angle) -> voltage`` on arrays of
-shape (1,), a ``command`` array (N) and a ``controller``
-(:class:`~pso_mujoco.control.HybridForceController`): a
-:class:`~pso_mujoco.cycle.GripCycleRunner`, for instance.
+The runner is anything with ``tick(force, angle) -> voltage`` on floats, a
+``command`` (N) and a ``controller`` with ``in_band``: a
+:class:`~pso_mujoco.cycle.ScalarGripCycleRunner`, for instance. The handler
+is the per-step hot path, so it touches only floats and preallocated views.
 """
 
 from __future__ import annotations
@@ -23,19 +23,19 @@ import mujoco
 import numpy as np
 
 from pso_mujoco import callbacks
-from pso_mujoco.control import HybridForceController
+from pso_mujoco.control import ScalarHybridForceController
 from pso_mujoco.plant import NAMES, Plant
-from pso_mujoco.sensors import SensorModel, Sensors
+from pso_mujoco.sensors import ScalarSensors, SensorModel
 
 __all__ = ["InStepControl", "Trace"]
 
 
 
 class Runner(Protocol):
-    command: np.ndarray
-    controller: HybridForceController
+    command: float
+    controller: ScalarHybridForceController
 
-    def tick(self, force: np.ndarray, angle: np.ndarray) -> np.ndarray: ...
+    def tick(self, force: float, angle: float) -> float: ...
 
 
 class Trace:
@@ -80,14 +80,13 @@ class InStepControl:
         self.plant = plant
         self.ratio = int(round(ratio))
         self.runner = runner
-        self.sensors = Sensors(model=sensors, period=control_period, n=1, rng=rng)
+        self.sensors = ScalarSensors(model=sensors, period=control_period, rng=rng)
         self.trace: Trace | None = None
         m = plant.model
         self._force_adr = int(m.sensor_adr[m.sensor(NAMES.load_cell).id])
         self._angle_adr = int(m.sensor_adr[m.sensor(NAMES.encoder).id])
         self._motor = int(m.actuator(NAMES.motor).id)
-        self._raw_force = np.zeros(1)
-        self._raw_angle = np.zeros(1)
+        self._sample = self.sensors.sample if not sensors.is_ideal else None
         self._countdown = 0
         self._stack: contextlib.ExitStack | None = None
 
@@ -116,13 +115,14 @@ class InStepControl:
             return
         self._countdown = self.ratio - 1
         sensordata = d.sensordata
-        self._raw_force[0] = sensordata[self._force_adr]
-        self._raw_angle[0] = sensordata[self._angle_adr]
-        force, angle = self.sensors.sample(self._raw_force, self._raw_angle)
+        force = float(sensordata[self._force_adr])
+        angle = float(sensordata[self._angle_adr])
+        if self._sample is not None:
+            force, angle = self._sample(force, angle)
         runner = self.runner
         voltage = runner.tick(force, angle)
-        d.ctrl[self._motor] = voltage[0]
+        d.ctrl[self._motor] = voltage
         trace = self.trace
         if trace is not None:
-            trace.append(d.time, force[0], runner.command[0], voltage[0], angle[0],
-                         runner.controller.in_band[0])
+            trace.append(d.time, force, runner.command, voltage, angle,
+                         runner.controller.in_band)

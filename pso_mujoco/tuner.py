@@ -29,8 +29,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from pso_mujoco.control import ControllerConfig, HybridForceController
-from pso_mujoco.cycle import GripCycle, GripCycleRunner
+from pso_mujoco.control import ControllerConfig, ScalarHybridForceController
+from pso_mujoco.cycle import GripCycle, ScalarGripCycleRunner
 from pso_mujoco.plant import Plant
 from pso_mujoco.pso import ParticleSwarm, PSOConfig, fitness_from_cost
 from pso_mujoco.sensors import SensorModel
@@ -151,8 +151,8 @@ class OnlineTuner:
         drive = plant.config.drive
         controller = controller or ControllerConfig(supply_voltage=drive.supply_voltage,
                                                     gear=drive.gear)
-        self.controller = HybridForceController(config=controller, n=1)
-        self.runner = GripCycleRunner(cycle=cycle, controller=self.controller)
+        self.controller = ScalarHybridForceController(config=controller)
+        self.runner = ScalarGripCycleRunner(cycle=cycle, controller=self.controller)
         self.control = InStepControl(plant, runner=self.runner, sensors=sensors, rng=rng)
         bounds = np.full(3, config.lower), np.full(3, config.upper)
         self.swarm = ParticleSwarm(lower=bounds[0], upper=bounds[1], config=config.pso, rng=rng)
@@ -180,7 +180,7 @@ class OnlineTuner:
         start = plant.time
         runner.start()
         failed = ""
-        while not runner.done[0]:
+        while not runner.done:
             plant.step(self._chunk)
             if plant.time - start > self._max_cycle_time:
                 failed = "cycle did not finish"
