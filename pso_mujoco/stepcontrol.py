@@ -23,11 +23,13 @@ import mujoco
 import numpy as np
 
 from pso_mujoco import callbacks
-from pso_mujoco.control import ScalarHybridForceController
+from pso_mujoco.control import ControllerConfig, ScalarHybridForceController
+from pso_mujoco.cycle import GripCycle, ScalarGripCycleRunner
 from pso_mujoco.plant import NAMES, Plant
 from pso_mujoco.sensors import ScalarSensors, SensorModel
+from pso_mujoco.tuner import CycleResult, ImpedanceParams
 
-__all__ = ["InStepControl", "Trace"]
+__all__ = ["InStepControl", "InStepEvaluator", "Trace"]
 
 
 
@@ -126,3 +128,70 @@ class InStepControl:
         if trace is not None:
             trace.append(d.time, force, runner.command, voltage, angle,
                          runner.controller.in_band)
+
+
+class InStepEvaluator:
+    """Grip cycles on a running MuJoCo plant, with the controller inside the step.
+
+    ``with InStepEvaluator(plant=plant, rng=rng) as evaluator:`` installs the
+    controller as ``mjcb_control`` (inside the plant's own ``with`` block).
+    """
+
+    def __init__(self, *, plant: Plant, rng: np.random.Generator | None = None,
+                 controller: ControllerConfig | None = None, cycle: GripCycle = GripCycle(),
+                 sensors: SensorModel = SensorModel()) -> None:
+        self.plant = plant
+        self.cycle = cycle
+        drive = plant.config.drive
+        config = controller or ControllerConfig(supply_voltage=drive.supply_voltage,
+                                                gear=drive.gear)
+        self.controller = ScalarHybridForceController(config=config)
+        self.runner = ScalarGripCycleRunner(cycle=cycle, controller=self.controller)
+        self.control = InStepControl(plant, runner=self.runner, sensors=sensors, rng=rng)
+        self._chunk = max(1, int(round(0.01 / plant.timestep)))  # check every 10 ms
+        self._max_cycle_time = cycle.open_timeout + cycle.close_timeout + cycle.hold_time + 1.0
+        self.cycles_run = 0
+
+    def __enter__(self) -> InStepEvaluator:
+        self.control.__enter__()
+        self.controller.reset(self.plant.rotor_angle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.control.__exit__(*exc)
+
+    @property
+    def time(self) -> float:
+        return self.plant.time
+
+    def run_cycle(self, params: ImpedanceParams) -> CycleResult:
+        """One grip cycle with ``params`` on the running plant."""
+        if self.control._stack is None:
+            raise RuntimeError("run_cycle() outside 'with InStepEvaluator(...)'")
+        plant, runner = self.plant, self.runner
+        self.controller.clear_trip()
+        self.controller.set_impedance(params.m, params.b, params.k)
+        warnings_before = _warning_count(plant.data)
+        start = plant.time
+        runner.start()
+        failed = ""
+        while not runner.done:
+            plant.step(self._chunk)
+            if plant.time - start > self._max_cycle_time:
+                failed = "cycle did not finish"
+                break
+        if not (np.all(np.isfinite(plant.data.qpos)) and np.all(np.isfinite(plant.data.act))):
+            failed = "non-finite state"
+        elif _warning_count(plant.data) > warnings_before:
+            failed = "MuJoCo warning"
+        metrics = runner.metrics()
+        tripped = bool(metrics.tripped[0])
+        if tripped:
+            failed = "force limit"
+        self.cycles_run += 1
+        return CycleResult.from_metrics(metrics, params=params, failed=failed, start_time=start,
+                                        duration=plant.time - start)
+
+
+def _warning_count(data: mujoco.MjData) -> int:
+    return int(sum(w.number for w in data.warning))

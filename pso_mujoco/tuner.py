@@ -25,18 +25,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
-import mujoco
 import numpy as np
 
-from pso_mujoco.control import ControllerConfig, ScalarHybridForceController
-from pso_mujoco.cycle import GripCycle, ScalarGripCycleRunner
-from pso_mujoco.plant import Plant
 from pso_mujoco.pso import ParticleSwarm, PSOConfig, fitness_from_cost
-from pso_mujoco.sensors import SensorModel
-from pso_mujoco.stepcontrol import InStepControl
 
 __all__ = [
+    "CycleEvaluator",
     "CycleResult",
     "ImpedanceParams",
     "IterationReport",
@@ -70,7 +66,10 @@ class ImpedanceParams:
 
 @dataclass(frozen=True)
 class TunerConfig:
-    pso: PSOConfig = PSOConfig()  # the paper's swarm: 24 particles, w 1.0 → 0.6, c 2.1
+    # The paper's swarm (24 particles, w 1.0 → 0.6, c 2.1), flying in log10(m, b, k): the
+    # box spans five decades and a linear search almost never samples the lowest two
+    # (docs/reproduction.md measures both).
+    pso: PSOConfig = PSOConfig(log_space=True)
     lower: float = 0.01  # lower bound of m, b and k (paper, Sec. V)
     upper: float = 1000.0  # upper bound of m, b and k (paper, Sec. V)
     w1: float = 1.0  # fitness weight: f = 1 / (w1 ∫e² dt)
@@ -113,6 +112,21 @@ class CycleResult:
     def cost(self) -> float:
         return math.inf if self.failed else self.ise
 
+    @classmethod
+    def from_metrics(cls, metrics, *, params: ImpedanceParams, failed: str, start_time: float,
+                     duration: float, index: int = 0) -> CycleResult:
+        """Entry ``index`` of a :class:`~pso_mujoco.cycle.CycleMetrics`."""
+        return cls(
+            params=params, ise=float(metrics.ise[index]),
+            close_ise=float(metrics.close_ise[index]),
+            peak_force=float(metrics.peak_force[index]),
+            max_abs_error=float(metrics.max_abs_error[index]),
+            bangbang_fraction=float(metrics.bangbang_fraction[index]),
+            reached_band=bool(metrics.reached_band[index]),
+            tripped=bool(metrics.tripped[index]), failed=failed, start_time=start_time,
+            duration=duration,
+        )
+
 
 @dataclass(frozen=True)
 class IterationReport:
@@ -131,77 +145,44 @@ class IterationReport:
     sim_time: float = 0.0  # s, simulation time at the end of the iteration
 
 
+class CycleEvaluator(Protocol):
+    """What the tuner needs of a plant: run one grip cycle with given parameters.
+
+    :class:`pso_mujoco.stepcontrol.InStepEvaluator` runs it on the MuJoCo plant with
+    the controller inside the physics step; :mod:`pso_mujoco.paper_plant` on the
+    paper's transfer function.
+    """
+
+    def run_cycle(self, params: ImpedanceParams) -> CycleResult: ...
+
+    @property
+    def time(self) -> float: ...
+
+    # Optional: ``run_cycles(params_list) -> list[CycleResult]`` evaluates a whole swarm at
+    # once (batch mode); the tuner uses it when the evaluator has it.
+
+
 class OnlineTuner:
     """PSO over (m, b, k), evaluated cycle by cycle on one running plant.
 
-    Use inside the plant's ``with`` block::
+    ::
 
-        with Plant.make(object="nominal") as plant, OnlineTuner(plant=plant, rng=rng) as tuner:
-            reports = tuner.run(12)
+        with Plant.make(object="nominal") as plant, \
+                InStepEvaluator(plant=plant, rng=rng) as evaluator:
+            reports = OnlineTuner(evaluator=evaluator, rng=rng).run(12)
     """
 
-    def __init__(self, *, plant: Plant, rng: np.random.Generator,
-                 controller: ControllerConfig | None = None, cycle: GripCycle = GripCycle(),
-                 config: TunerConfig = TunerConfig(), sensors: SensorModel = SensorModel()) -> None:
+    def __init__(self, *, evaluator: CycleEvaluator, rng: np.random.Generator,
+                 config: TunerConfig = TunerConfig()) -> None:
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {rng!r}")
-        self.plant = plant
+        self.evaluator = evaluator
         self.config = config
-        self.cycle = cycle
-        drive = plant.config.drive
-        controller = controller or ControllerConfig(supply_voltage=drive.supply_voltage,
-                                                    gear=drive.gear)
-        self.controller = ScalarHybridForceController(config=controller)
-        self.runner = ScalarGripCycleRunner(cycle=cycle, controller=self.controller)
-        self.control = InStepControl(plant, runner=self.runner, sensors=sensors, rng=rng)
         bounds = np.full(3, config.lower), np.full(3, config.upper)
         self.swarm = ParticleSwarm(lower=bounds[0], upper=bounds[1], config=config.pso, rng=rng)
-        self._chunk = max(1, int(round(0.01 / plant.timestep)))  # check every 10 ms
-        self._max_cycle_time = cycle.open_timeout + cycle.close_timeout + cycle.hold_time + 1.0
-        self.cycles_run = 0
 
-    def __enter__(self) -> OnlineTuner:
-        self.control.__enter__()
-        self.controller.reset(self.plant.rotor_angle)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.control.__exit__(*exc)
-
-    # --- cycles --------------------------------------------------------------------------
     def run_cycle(self, params: ImpedanceParams) -> CycleResult:
-        """One grip cycle with ``params`` on the running plant."""
-        if self.control._stack is None:
-            raise RuntimeError("run_cycle() outside 'with OnlineTuner(...)'")
-        plant, runner = self.plant, self.runner
-        self.controller.clear_trip()
-        self.controller.set_impedance(params.m, params.b, params.k)
-        warnings_before = _warning_count(plant.data)
-        start = plant.time
-        runner.start()
-        failed = ""
-        while not runner.done:
-            plant.step(self._chunk)
-            if plant.time - start > self._max_cycle_time:
-                failed = "cycle did not finish"
-                break
-        if not np.all(np.isfinite(plant.data.qpos)) or not np.all(np.isfinite(plant.data.act)):
-            failed = "non-finite state"
-        elif _warning_count(plant.data) > warnings_before:
-            failed = "MuJoCo warning"
-        metrics = runner.metrics()
-        tripped = bool(metrics.tripped[0])
-        if tripped:
-            failed = "force limit"
-        self.cycles_run += 1
-        return CycleResult(
-            params=params, ise=float(metrics.ise[0]), close_ise=float(metrics.close_ise[0]),
-            peak_force=float(metrics.peak_force[0]),
-            max_abs_error=float(metrics.max_abs_error[0]),
-            bangbang_fraction=float(metrics.bangbang_fraction[0]),
-            reached_band=bool(metrics.reached_band[0]), tripped=tripped, failed=failed,
-            start_time=start, duration=plant.time - start,
-        )
+        return self.evaluator.run_cycle(params)
 
     # --- PSO -----------------------------------------------------------------------------
     def step_iteration(self, on_cycle: Callable[[CycleResult], None] | None = None
@@ -221,13 +202,16 @@ class OnlineTuner:
                 swarm.update_best_cost(fresh)
             if on_cycle:
                 on_cycle(check)
-        positions = swarm.ask()
-        costs = np.empty(len(positions))
-        for i, row in enumerate(positions):
-            result = self.run_cycle(ImpedanceParams.from_array(row))
-            costs[i] = result.cost
-            results.append(result)
-            if on_cycle:
+        candidates = [ImpedanceParams.from_array(row) for row in swarm.ask()]
+        run_many = getattr(self.evaluator, "run_cycles", None)
+        if run_many is not None:  # a batch evaluator runs the whole swarm at once
+            swarm_results = list(run_many(candidates))
+        else:
+            swarm_results = [self.run_cycle(params) for params in candidates]
+        costs = np.array([result.cost for result in swarm_results])
+        results.extend(swarm_results)
+        if on_cycle:
+            for result in swarm_results:
                 on_cycle(result)
         snapshot = swarm.tell(costs)
         best = swarm.best_position
@@ -239,7 +223,7 @@ class OnlineTuner:
             peak_force=max(r.peak_force for r in results),
             trips=sum(r.tripped for r in results),
             failures=sum(bool(r.failed) for r in results),
-            forgot=forgot, reevaluated_cost=fresh, costs=costs, sim_time=self.plant.time,
+            forgot=forgot, reevaluated_cost=fresh, costs=costs, sim_time=self.evaluator.time,
         )
 
     def run(self, iterations: int, *, on_iteration: Callable[[IterationReport], None] | None = None,
@@ -261,7 +245,3 @@ class OnlineTuner:
     def best(self) -> ImpedanceParams | None:
         best = self.swarm.best_position
         return None if best is None else ImpedanceParams.from_array(best)
-
-
-def _warning_count(data: mujoco.MjData) -> int:
-    return int(sum(w.number for w in data.warning))

@@ -8,6 +8,7 @@ against mj_contactForce. No timing assertions.
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import mujoco
@@ -84,6 +85,17 @@ def test_sponge_rest_geometry_matches_spring_pad_frame():
         np.testing.assert_allclose([lo[2], hi[2]], [MOUNT_Z - 0.030, MOUNT_Z + 0.030], atol=1e-9)
         assert p.data.ncon == 0  # the open jaw (face at x = 0.110) does not touch it
         assert p.contact_force == 0.0
+        # Held on the fixed-jaw side: the cage nodes of the x = 0 face are pinned to a body
+        # welded to the world (no dofs); only the 4 free-face nodes move (3 slides each).
+        m = p.model
+        nodes = m.flex_nodebodyid[m.flex_nodeadr[0]:m.flex_nodeadr[0] + m.flex_nodenum[0]]
+        node_x = np.array([p.data.xpos[b][0] for b in nodes])  # moving nodes: body origin
+        pinned = {int(b) for b in nodes if m.body_weldid[b] == 0}
+        assert len(pinned) == 1 and len(nodes) == 8
+        moving = [int(b) for b in nodes if m.body_weldid[b] != 0]
+        assert len(moving) == 4 and all(m.body_dofnum[b] == 3 for b in moving)
+        np.testing.assert_allclose(node_x[[m.body_weldid[b] != 0 for b in nodes]], 0.100,
+                                   atol=1e-9)
 
 
 # --- running ------------------------------------------------------------------------------
@@ -117,8 +129,7 @@ SMALL_SLOPE_RANGE = (450.0, 800.0)  # N/m, inside the 300..1000 N/m asked of the
 MIN_STIFFENING = 3.0  # slope on 40..50 mm / slope on 2..10 mm
 
 
-@pytest.fixture(scope="module")
-def force_curve() -> tuple[np.ndarray, np.ndarray]:
+def measure_force_curve() -> tuple[np.ndarray, np.ndarray]:
     """Touch reading after holding the jaw at each squeeze (kinematic jaw, motor off)."""
     forces = []
     with Plant.make(object="sponge", motor="native") as p:
@@ -140,6 +151,11 @@ def force_curve() -> tuple[np.ndarray, np.ndarray]:
             forces.append(np.mean(readings))
         assert _warning_counts(p.data) == {}
     return SQUEEZES, np.array(forces)
+
+
+@pytest.fixture(scope="module")
+def force_curve() -> tuple[np.ndarray, np.ndarray]:
+    return measure_force_curve()
 
 
 def _slope(squeeze, force, lo, hi):
@@ -175,10 +191,10 @@ def test_force_curve_stiffens(force_curve):
 STALL_SECONDS = 5.0
 
 
-@pytest.fixture(scope="module", params=MOTOR_BACKENDS)
-def stall_run(request):
+@functools.cache
+def measure_stall(motor: str):
     """Full voltage for 5 s: traces of force, its reference, travel, and the end state."""
-    with Plant.make(object="sponge", motor=request.param) as p:
+    with Plant.make(object="sponge", motor=motor) as p:
         p.voltage = DEFAULT_DRIVE.supply_voltage
         touch, reference, travel = [], [], []
         for _ in range(round(STALL_SECONDS / p.timestep / 10)):
@@ -193,7 +209,12 @@ def stall_run(request):
             "vertices": _sponge_vertices(p).copy(),
             "contact_flex": [int(p.data.contact[i].flex[1]) for i in range(p.data.ncon)],
         }
-    return request.param, np.array(touch), np.array(reference), np.array(travel), end
+    return motor, np.array(touch), np.array(reference), np.array(travel), end
+
+
+@pytest.fixture(params=MOTOR_BACKENDS)
+def stall_run(request):
+    return measure_stall(request.param)
 
 
 def test_stall_is_stable_and_finite(stall_run):
@@ -221,13 +242,13 @@ def test_stall_does_not_tunnel(stall_run):
     assert np.all(free_face < end["jaw_face_x"] + 0.002)
 
 
-def test_stall_same_on_both_backends(stall_run):
-    # Compared against the native backend's recorded travel (same physics, same numbers).
-    motor, _, _, travel, _ = stall_run
-    with Plant.make(object="sponge", motor="native") as p:
-        p.voltage = DEFAULT_DRIVE.supply_voltage
-        p.step(round(1.0 / p.timestep))
-        assert travel[round(1.0 / p.timestep / 10) - 1] == pytest.approx(p.jaw_position, abs=1e-5)
+def test_stall_same_on_both_backends():
+    # The two motor backends integrate the same physics: their travel differs by about
+    # 1e-5 m during the transient (as on the spring objects) and not at all at stall.
+    _, touch_native, _, travel_native, _ = measure_stall("native")
+    _, touch_callback, _, travel_callback, _ = measure_stall("callback")
+    np.testing.assert_allclose(travel_callback, travel_native, atol=1e-4)
+    np.testing.assert_allclose(touch_callback[-50:], touch_native[-50:], rtol=1e-3)
 
 
 # --- load cell ---------------------------------------------------------------------------
