@@ -20,6 +20,7 @@ __all__ = [
     "MotorParams",
     "OBJECTS",
     "ObjectParams",
+    "SPRING_PAD_MASS",
     "SimParams",
     "TABLE_I",
     "DEFAULT_DRIVE",
@@ -172,10 +173,20 @@ class ObjectParams:
             raise ValueError(f"ObjectParams.damping must be finite and >= 0, got {self.damping!r}")
 
 
+#: Mass of a spring object's rigid pad, kg (10 mm of polymer over 60 × 60 mm).
+SPRING_PAD_MASS = 0.020
+
+
+def _critical_damping(stiffness: float) -> float:
+    """c = 2·√(k·m_pad), N·s/m: the spring pad's damping for a damping ratio of 1."""
+    return 2.0 * math.sqrt(stiffness * SPRING_PAD_MASS)
+
+
 #: The objects a user can grip. soft → nominal is the paper's 200 ↔ 1000 N/m change (Sec. V).
-#: Each spring object's damping gives its 50 g pad a damping ratio of 0.7: a foam-like,
-#: well-damped object. With light damping (ζ ≈ 0.1) the rigid pad rings at √(k/m_pad)
-#: (23 Hz on nominal) and bounces off the jaw, which a real compliant object does not.
+#: Each spring object's damping makes its 20 g pad critically damped (ζ = 1), as a foam-like
+#: object is. With light damping (ζ ≈ 0.1) the rigid pad rings at √(k/m_pad) and, jolted by
+#: bang-bang switching, bounces off the jaw: load-cell spikes of 4 N that a real compliant
+#: object does not give. A heavier pad (50 g) did the same at ζ = 1.
 OBJECTS: dict[str, ObjectParams] = {
     obj.name: obj
     for obj in (
@@ -183,7 +194,7 @@ OBJECTS: dict[str, ObjectParams] = {
             name="soft",
             kind="spring",
             stiffness=200.0,  # N/m, the paper's changed environment (Sec. V)
-            damping=4.43,  # N·s/m = 2·0.7·√(k·m_pad), m_pad = 0.05 kg: ζ = 0.7 (see below)
+            damping=_critical_damping(200.0),  # N·s/m: ζ = 1 on the pad (see above)
             max_compression=0.080,  # m: 16 N at the stop, beyond the 10 N command
             description="linear spring pad, 200 N/m (paper, changed environment)",
         ),
@@ -191,7 +202,7 @@ OBJECTS: dict[str, ObjectParams] = {
             name="nominal",
             kind="spring",
             stiffness=1000.0,  # N/m, the paper's nominal environment (Sec. V, eq. 6)
-            damping=9.90,  # N·s/m = 2·0.7·√(k·m_pad): ζ = 0.7
+            damping=_critical_damping(1000.0),  # N·s/m
             max_compression=0.060,  # m: 60 N at the stop
             description="linear spring pad, 1000 N/m (paper, nominal environment)",
         ),
@@ -199,15 +210,16 @@ OBJECTS: dict[str, ObjectParams] = {
             name="hard",
             kind="spring",
             stiffness=5000.0,  # N/m, five times nominal
-            damping=22.1,  # N·s/m = 2·0.7·√(k·m_pad): ζ = 0.7
+            damping=_critical_damping(5000.0),  # N·s/m
             max_compression=0.040,  # m: 200 N at the stop, above the stall force
             description="linear spring pad, 5000 N/m",
         ),
         ObjectParams(
             name="sponge",
             kind="flex",
-            stiffness=600.0,  # N/m, small-strain slope, measured (tests/test_plant.py)
-            damping=0.0,  # N·s/m, set by the flexcomp's own damping
+            stiffness=596.0,  # N/m, small-strain slope on 2..10 mm of squeeze, measured
+            # (tests/test_sponge.py)
+            damping=0.0,  # N·s/m; the foam's loss is joint frictionloss in sponge.xml
             max_compression=0.060,  # m, nominal usable squeeze
             description="deformable flexcomp sponge, stiffening with compression",
         ),

@@ -17,6 +17,7 @@ from pso_mujoco import callbacks
 from pso_mujoco.params import (
     DEFAULT_DRIVE,
     DEFAULT_SIM,
+    SPRING_PAD_MASS,
     TABLE_I,
     DriveParams,
     MotorParams,
@@ -93,6 +94,7 @@ def build_spec(config: SceneConfig) -> mujoco.MjSpec:
     obj = mujoco.MjSpec.from_file(model_path("objects/" + _OBJECT_FILES[config.object.kind]))
     if config.object.kind == "spring":
         _set_spring(obj.joint("spring"), config.object)
+        obj.geom("pad").mass = SPRING_PAD_MASS  # kg
     spec.attach(obj, prefix=OBJECT, site=spec.site(GRIPPER + "object_mount"))
     return spec
 

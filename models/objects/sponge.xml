@@ -26,10 +26,11 @@
   Poisson's ratio ~0 (open-cell foam squeezes without bulging): the face nodes are not
   coupled laterally, so the face stays 60 x 60 mm under squeeze.
 
-  Measured with the scene (tests/test_sponge.py): 600 N/m small-strain slope, 10 N at
-  17 mm of squeeze, slope 2.4 kN/m at 40 mm and 13.5 kN/m at 60 mm; the 151 N stall
-  force is held at about 59 mm of squeeze. pso_mujoco/params.py "sponge" carries the
-  small-strain slope as its stiffness.
+  Measured in the scene (tests/test_sponge.py, jaw held at each squeeze): slope 596 N/m
+  on 2..10 mm of squeeze, 10 N at 17 mm; slope per 10 mm band from 0 to 60 mm 0.59, 0.60,
+  0.67, 1.3, 3.1, 7.3 kN/m. The 151 N stall force is held at 60 mm of squeeze (jaw travel
+  70 mm, 40 mm of foam left). pso_mujoco/params.py "sponge" carries the small-strain
+  slope as its stiffness.
 -->
 <mujoco model="sponge">
   <compiler angle="radian" autolimits="true"/>
@@ -48,7 +49,7 @@
          solimplimit: impedance d rises linearly (power 1) from 0 at the onset to 0.9 over
            the 0.060 m margin. A soft limit at rest pushes back with about
            m*d^2/(0.9^2*timeconst^2*(1-d)) N/m, m = 2.7 g the node mass (flexcomp gives each
-           moving node mass/4): 0 at 20 mm, about 6.9 kN/m per node at 80 mm, so the slope
+           moving node mass/4): 0 at 20 mm, about 6.8 kN/m per node at 80 mm, so the slope
            of the block grows smoothly from 600 N/m to tens of kN/m and the 151 N stall
            force is held with 40 mm of foam left.
          frictionloss 0.01 N per joint: hysteresis of 4*0.01 = 0.04 N on the squeeze
@@ -61,7 +62,7 @@
       <!-- count 2 x 3 x 3 points, spacing 100 x 30 x 30 mm: the block, from x = 0 to 0.100
            (pos is its centre). A 3 x 3 free face gives 22 jaw contacts (one per tetrahedron)
            spread over the 4 nodes; a 2 x 2 face left a node unsupported whenever a contact
-           moved to another vertex (a 20 N ripple at stall). -->
+           moved to another vertex (one-step dips of 30 N at stall). -->
       <flexcomp name="sponge" type="grid" dim="3" dof="trilinear" count="2 3 3"
                 spacing="0.100 0.030 0.030" pos="0.050 0 0" radius="0" mass="0.0108"
                 rgba="1 0.85 0.25 1" flatskin="true">
