@@ -19,6 +19,7 @@ Pure numpy/scipy: no mujoco import.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +27,7 @@ from scipy import signal
 
 from pso_mujoco.params import DriveParams, MotorParams
 
-__all__ = ["LumpedPlant"]
+__all__ = ["LumpedPlant", "hybrid_peak_force_bound"]
 
 
 @dataclass(frozen=True)
@@ -95,3 +96,42 @@ def _cancel_common_s(num: np.ndarray, den: np.ndarray) -> signal.TransferFunctio
     while len(num) > 1 and len(den) > 1 and num[-1] == 0 and den[-1] == 0:
         num, den = num[:-1], den[:-1]
     return signal.TransferFunction(num, den)
+
+
+def hybrid_peak_force_bound(
+    *,
+    motor: MotorParams,
+    drive: DriveParams,
+    stiffness: float,
+    object_damping: float,
+    pad_mass: float,
+    jaw_mass: float,
+    force_command: float,
+    error_lower: float,
+    control_period: float,
+    sensor_delay: float,
+) -> float:
+    """Highest load-cell force (N) the hybrid controller can reach on a linear object.
+
+    Whatever the impedance parameters do inside the band, a sampled force above
+    F_cmd − E_L makes the next tick apply −V. Until then the force can grow by:
+
+    * the spring, while the jaw keeps moving: the reversed current crosses zero
+      within τ_e·ln 2 (τ_e = L/R, from at most +V/R towards −V/R), and the jaw
+      moves no faster than v_max = Km·(V/R)/(B·N) (all torque into B); the
+      sample and the tick add at most ``sensor_delay + control_period``:
+      K·v_max·(t_d + τ_e ln 2);
+    * the object's damping at that speed: c·v_max;
+    * the pad's inertia under the jolt of one tick's voltage swing: the current
+      changes by at most 2V·h/L, the motor force by N·Km times that, shared by
+      the jaw and pad masses: m_p·N·Km·(2V·h/L)/(M_jaw + m_p).
+    """
+    v = drive.supply_voltage
+    v_max = motor.torque_constant * (v / motor.resistance) / (
+        motor.viscous_friction * drive.gear)
+    delay = sensor_delay + control_period + motor.electrical_time_constant * math.log(2.0)
+    spring = stiffness * v_max * delay
+    damper = object_damping * v_max
+    jolt_current = 2.0 * v * control_period / motor.inductance
+    jolt = pad_mass * drive.gear * motor.torque_constant * jolt_current / (jaw_mass + pad_mass)
+    return force_command - error_lower + spring + damper + jolt

@@ -1,0 +1,489 @@
+"""Batch mode: a whole swarm's grip cycles at once, stepped by :mod:`mujoco.batch`.
+
+**Online mode** (:class:`pso_mujoco.stepcontrol.InStepEvaluator`) is the
+paper's experiment: one running plant, the particles' cycles one after
+another, each opening the jaw from wherever the previous cycle left it, with
+the controller inside ``mj_step`` (``mjcb_control``) and the motor as a Python
+``mjcb_act_dyn``.
+
+**Batch mode** (:class:`BatchEvaluator`) is for offline studies (sweeps over
+seeds, objects and settings), where speed decides what a user can afford:
+
+* every particle gets its own, independent copy of the plant, and every copy
+  starts from the same state, the *open state* (:func:`open_state`): the jaw
+  at rest at ``GripCycle.open_position``, as the cycle's own opening phase
+  leaves it from the model's reset state. A cycle's opening phase therefore
+  ends at its first tick, and no cycle sees what another one did;
+* the copies are stepped together by one :class:`mujoco.batch.Batch` on a
+  thread pool, with the native ``dcmotor`` backend: a Python callback makes
+  every batch call raise;
+* the vectorised :class:`~pso_mujoco.control.HybridForceController`,
+  :class:`~pso_mujoco.cycle.GripCycleRunner` and
+  :class:`~pso_mujoco.sensors.Sensors` are stepped between batch calls, one
+  tick per control period (1 ms = 2 physics steps): read the load cell and the
+  encoder of every copy, compute the voltages, write them, step;
+* a copy stops stepping when its cycle is done, and a call returns when all
+  are.
+
+Each particle's result is what :func:`run_sequential` (one ``MjData``,
+``mj_step``, the same controller with ``n = 1``) gives for it alone:
+bit-identical at any thread count, whatever else shares the batch
+(tests/test_batch.py). With sensor noise the draws are shared among the
+copies, so results then agree in distribution only.
+
+**Sampling.** After a batch call the sensors describe the state at the start
+of its last physics step (as after ``mj_step``), so both readings a tick uses
+are one physics step (0.5 ms) old. Online, the encoder is read inside the step
+and is current; the load cell is 0.5 ms old in both modes.
+
+**Per-simulation objects.** ``mujoco.batch`` gives simulations their own model
+values in two ways: ``Batch.expand(field)`` makes a model field
+per-simulation, an ``(nsim, ...)`` array written in place, and
+``Batch.set_models(models)`` runs each simulation on a caller's ``MjModel`` of
+the same sizes. The spring objects differ only in ``jnt_stiffness``,
+``dof_damping`` and ``jnt_range`` of the joint ``object/spring``, none of which
+``mj_setConst`` reads, so the evaluator expands those three fields once and
+writes every simulation's object at each call, as :meth:`Plant.swap_object`
+does for one plant. The flex sponge has other bodies: it needs an evaluator of
+its own (``object="sponge"``), with one object for all simulations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from pso_mujoco.control import ControllerConfig, HybridForceController
+from pso_mujoco.cycle import CycleMetrics, GripCycle, GripCycleRunner, Phase
+from pso_mujoco.params import (
+    DEFAULT_DRIVE,
+    DEFAULT_SIM,
+    TABLE_I,
+    DriveParams,
+    MotorParams,
+    ObjectParams,
+    SimParams,
+    object_params,
+)
+from pso_mujoco.plant import NAMES
+from pso_mujoco.scene import SceneConfig, load_model
+from pso_mujoco.sensors import Sensors, SensorModel
+from pso_mujoco.tuner import CycleResult, ImpedanceParams
+
+__all__ = ["BatchEvaluator", "open_state", "run_sequential"]
+
+#: The state a cycle starts from and is restored to (mjSTATE_INTEGRATION: time, qpos,
+#: qvel, act, warm start, ctrl, ...): everything mj_step reads.
+STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+_OPENING, _DONE = int(Phase.OPENING), int(Phase.DONE)
+_METRICS = ("ise", "close_ise", "peak_force", "max_abs_error", "bangbang_fraction",
+            "reached_band", "tripped")
+
+
+class _Layout:
+    """Addresses the loops read and write, from the compiled model."""
+
+    def __init__(self, model: mujoco.MjModel, config: ControllerConfig) -> None:
+        ratio = config.control_period / model.opt.timestep
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                "controller.control_period must be a whole number of physics steps "
+                f"({model.opt.timestep} s), got {config.control_period!r} s"
+            )
+        self.ratio = int(round(ratio))  # physics steps per control tick
+        self.force = int(model.sensor_adr[model.sensor(NAMES.load_cell).id])
+        self.angle = int(model.sensor_adr[model.sensor(NAMES.encoder).id])
+        self.motor = int(model.actuator(NAMES.motor).id)
+
+
+def _max_ticks(cycle: GripCycle, config: ControllerConfig) -> int:
+    """Ticks after which a cycle counts as not finished (the bound InStepEvaluator uses)."""
+    longest = cycle.open_timeout + cycle.close_timeout + cycle.hold_time + 1.0  # s
+    return int(math.ceil(longest / config.control_period))
+
+
+def _default_controller(drive: DriveParams) -> ControllerConfig:
+    return ControllerConfig(supply_voltage=drive.supply_voltage, gear=drive.gear)
+
+
+def _failure(*, finished: bool, error: str, finite: bool, warned: bool, tripped: bool) -> str:
+    """Why a cycle scores 0, in InStepEvaluator's order of precedence ("" if it does not)."""
+    failed = "" if finished else "cycle did not finish"
+    if error:
+        failed = f"MuJoCo error: {error}"
+    if not finite:
+        failed = "non-finite state"
+    elif warned:
+        failed = "MuJoCo warning"
+    if tripped:
+        failed = "force limit"
+    return failed
+
+
+def _warning_counts(warning: np.ndarray) -> np.ndarray:
+    """Total MuJoCo warnings per simulation from (..., mjNWARNING, 2) counters."""
+    return warning[..., 1].sum(axis=-1)
+
+
+# --- the open state ---------------------------------------------------------------------
+def open_state(model: mujoco.MjModel, *, cycle: GripCycle = GripCycle(),
+               controller: ControllerConfig | None = None) -> np.ndarray:
+    """The state every batch cycle starts from: the jaw at rest at the open position.
+
+    From the model's reset state, the cycle's opening phase (position servo to
+    ``cycle.open_position``) runs until it ends, by the cycle's own criterion
+    (there and at rest, or ``open_timeout``). Returns the ``mjSTATE_INTEGRATION``
+    vector at that tick. ``model`` must use the native motor backend.
+    """
+    config = controller or _default_controller(DEFAULT_DRIVE)
+    layout = _Layout(model, config)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    control = HybridForceController(config=config, n=1)
+    runner = GripCycleRunner(cycle=cycle, controller=control)
+    control.reset(data.sensordata[layout.angle])
+    runner.start()
+    for _ in range(_max_ticks(cycle, config)):
+        voltage = runner.tick(data.sensordata[layout.force], data.sensordata[layout.angle])
+        if runner.phase[0] != _OPENING:
+            break
+        data.ctrl[layout.motor] = voltage[0]
+        mujoco.mj_step(model, data, nstep=layout.ratio)
+    state = np.empty(mujoco.mj_stateSize(model, STATE))
+    mujoco.mj_getState(model, data, state, STATE)
+    return state
+
+
+# --- the sequential reference ------------------------------------------------------------
+def run_sequential(params: ImpedanceParams, *, start_state: np.ndarray,
+                   object: str | ObjectParams = "nominal",
+                   controller: ControllerConfig | None = None, cycle: GripCycle = GripCycle(),
+                   sensors: SensorModel = SensorModel(), rng: np.random.Generator | None = None,
+                   motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
+                   sim: SimParams = DEFAULT_SIM,
+                   voltages: list[float] | None = None) -> CycleResult:
+    """One grip cycle on its own plant: the reference :class:`BatchEvaluator` must equal.
+
+    Plain and separate from the batch path on purpose: a freshly compiled
+    native-backend model of ``object``, one ``MjData`` set to ``start_state``,
+    ``mj_step``, and the vectorised controller with ``n = 1`` stepped between
+    control periods (not ``mjcb_control``). The cycle runs until it is done.
+    ``voltages``, if given, receives every tick's voltage (V).
+    """
+    model = load_model(SceneConfig.make(object=object, motor="native",
+                                        motor_params=motor_params, drive=drive, sim=sim))
+    config = controller or _default_controller(drive)
+    layout = _Layout(model, config)
+    data = mujoco.MjData(model)
+    mujoco.mj_setState(model, data, np.asarray(start_state, dtype=float), STATE)
+    mujoco.mj_forward(model, data)
+    control = HybridForceController(config=config, n=1)
+    control.set_impedance(params.m, params.b, params.k)
+    runner = GripCycleRunner(cycle=cycle, controller=control)
+    noise = None if sensors.is_ideal else Sensors(model=sensors, period=config.control_period,
+                                                  n=1, rng=rng)
+    control.reset(data.sensordata[layout.angle])
+    runner.start()
+    start, warnings_before = float(data.time), _warning_counts(_warning_array(data))
+    finished = False
+    for _ in range(_max_ticks(cycle, config)):
+        force, angle = data.sensordata[layout.force], data.sensordata[layout.angle]
+        if noise is not None:
+            force, angle = noise.sample(force, angle)
+        voltage = runner.tick(force, angle)
+        if voltages is not None:
+            voltages.append(float(voltage[0]))
+        if runner.done[0]:
+            finished = True
+            break
+        data.ctrl[layout.motor] = voltage[0]
+        mujoco.mj_step(model, data, nstep=layout.ratio)
+    state = np.empty(mujoco.mj_stateSize(model, STATE))
+    mujoco.mj_getState(model, data, state, STATE)
+    metrics = runner.metrics()
+    failed = _failure(finished=finished, error="", finite=bool(np.all(np.isfinite(state))),
+                      warned=_warning_counts(_warning_array(data)) > warnings_before,
+                      tripped=bool(metrics.tripped[0]))
+    return CycleResult.from_metrics(metrics, params=params, failed=failed, start_time=start,
+                                    duration=float(data.time) - start)
+
+
+def _warning_array(data: mujoco.MjData) -> np.ndarray:
+    return np.array([(w.lastinfo, w.number) for w in data.warning], dtype=float)
+
+
+# --- batch mode --------------------------------------------------------------------------
+class _Lanes:
+    """One mujoco.batch.Batch of ``n`` simulations with its controller, runner and views."""
+
+    def __init__(self, model: mujoco.MjModel, *, n: int, threads: int, layout: _Layout,
+                 config: ControllerConfig, cycle: GripCycle, spring: int) -> None:
+        self.n = n
+        self.batch = mjbatch.Batch(model, n, threads)
+        self.controller = HybridForceController(config=config, n=n)
+        self.runner = GripCycleRunner(cycle=cycle, controller=self.controller)
+        batch = self.batch
+        sensordata = batch.bind("sensordata")  # live: refreshed after every call
+        self.force = sensordata[:, layout.force]
+        self.angle = sensordata[:, layout.angle]
+        self.ctrl = batch.bind("ctrl")[:, layout.motor]  # a view of the state rows
+        self.time = batch.bind("time")
+        self.spring = None
+        if spring >= 0:  # per-simulation object: expanded once, written at every call
+            dof = int(model.jnt_dofadr[spring])
+            self.spring = (batch.expand("jnt_stiffness")[:, spring],
+                           batch.expand("dof_damping")[:, dof],
+                           batch.expand("jnt_range")[:, spring])
+        # Preallocated per-tick buffers and per-call results.
+        self.finished = np.zeros(n, dtype=bool)
+        self.captured = np.zeros(n, dtype=bool)
+        self.errored = np.zeros(n, dtype=bool)
+        self.end_time = np.zeros(n)
+        self.results = {name: np.zeros(n, dtype=bool if name in ("reached_band", "tripped")
+                                       else float) for name in _METRICS}
+
+    def set_objects(self, objects: Sequence[ObjectParams]) -> None:
+        stiffness, damping, travel = self.spring
+        stiffness[:] = [obj.stiffness for obj in objects]  # N/m
+        damping[:] = [obj.damping for obj in objects]  # N·s/m
+        travel[:] = [(-obj.max_compression, 0.002) for obj in objects]  # m, as scene.py
+
+    def capture(self, newly: np.ndarray) -> None:
+        """Freeze the metrics of the simulations whose cycles just ended."""
+        metrics = self.runner.metrics()
+        for name in _METRICS:
+            self.results[name][newly] = getattr(metrics, name)[newly]
+        self.end_time[newly] = self.time[newly]
+        self.captured |= newly
+
+
+class BatchEvaluator:
+    """Grip cycles for a whole swarm at once: one plant copy per particle, on mujoco.batch.
+
+    The evaluator protocol of :class:`pso_mujoco.tuner.OnlineTuner`:
+    :meth:`run_cycles` (the tuner uses it for the swarm), :meth:`run_cycle`
+    and :attr:`time`. How batch mode differs from online mode is in the module
+    docstring: independent copies from one start state, not one running plant.
+
+    ::
+
+        evaluator = BatchEvaluator(object="nominal", threads=2)
+        tuner = OnlineTuner(evaluator=evaluator, rng=np.random.default_rng(0))
+        reports = tuner.run(12)
+
+    ``threads`` is the batch's thread pool, the caller's thread included.
+    ``rng`` is needed only when ``sensors`` adds noise.
+    """
+
+    def __init__(self, *, object: str | ObjectParams = "nominal", threads: int = 1,
+                 controller: ControllerConfig | None = None, cycle: GripCycle = GripCycle(),
+                 sensors: SensorModel = SensorModel(), rng: np.random.Generator | None = None,
+                 motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
+                 sim: SimParams = DEFAULT_SIM) -> None:
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(
+                f"threads (the batch's thread pool, caller included) must be an int >= 1, "
+                f"got {threads!r}"
+            )
+        if sensors.force_noise > 0 and not isinstance(rng, np.random.Generator):
+            raise TypeError(
+                f"rng must be a numpy.random.Generator when sensors add noise, got {rng!r}"
+            )
+        self.scene = SceneConfig.make(object=object, motor="native", motor_params=motor_params,
+                                      drive=drive, sim=sim)
+        self.threads = threads
+        self.cycle = cycle
+        self.sensors = sensors
+        self.rng = rng
+        self.config = controller or _default_controller(drive)
+        self.model = load_model(self.scene)
+        self._layout = _Layout(self.model, self.config)
+        self._spring = (self.model.joint(NAMES.object_spring).id
+                        if self.scene.object.kind == "spring" else -1)
+        self._start = open_state(self.model, cycle=cycle, controller=self.config)
+        self._max_ticks = _max_ticks(cycle, self.config)
+        self._lanes: dict[int, _Lanes] = {}
+        self.cycles_run = 0
+        self._sim_time = 0.0
+
+    # --- lifetime ------------------------------------------------------------------------
+    def __enter__(self) -> BatchEvaluator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Drop the batches and their thread pools (they are rebuilt if used again)."""
+        self._lanes.clear()
+
+    # --- protocol ------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated seconds of all cycles run so far, summed over the simulations."""
+        return self._sim_time
+
+    @property
+    def start_state(self) -> np.ndarray:
+        """A copy of the open state every cycle starts from (mjSTATE_INTEGRATION)."""
+        return self._start.copy()
+
+    def run_cycle(self, params: ImpedanceParams, *,
+                  object: str | ObjectParams | None = None) -> CycleResult:
+        """One grip cycle from the open state (a batch of one)."""
+        return self.run_cycles([params], objects=None if object is None else [object])[0]
+
+    def run_cycles(self, params: Sequence[ImpedanceParams], *,
+                   objects: Sequence[str | ObjectParams] | None = None) -> list[CycleResult]:
+        """One grip cycle per entry of ``params``, all at once, each from the open state.
+
+        ``objects`` (spring objects, one per entry) gives each simulation its own
+        object; by default all grip the evaluator's object.
+        """
+        params = self._check_params(params)
+        resolved = self._check_objects(objects, len(params))
+        lanes = self._lanes_for(len(params))
+        if resolved is not None:
+            lanes.set_objects(resolved)
+        elif lanes.spring is not None:
+            lanes.set_objects([self.scene.object] * lanes.n)
+        results = self._run(lanes, params)
+        self.cycles_run += len(results)
+        self._sim_time += sum(result.duration for result in results)
+        return results
+
+    # --- validation ----------------------------------------------------------------------
+    @staticmethod
+    def _check_params(params) -> list[ImpedanceParams]:
+        if isinstance(params, ImpedanceParams) or not isinstance(params, Sequence):
+            raise TypeError(
+                f"params must be a sequence of ImpedanceParams, got {type(params).__name__}"
+            )
+        if len(params) == 0:
+            raise ValueError("params must hold at least one ImpedanceParams, got an empty "
+                             "sequence")
+        for index, item in enumerate(params):
+            if not isinstance(item, ImpedanceParams):
+                raise TypeError(
+                    f"params[{index}] must be an ImpedanceParams, got {type(item).__name__}"
+                )
+        return list(params)
+
+    def _check_objects(self, objects, n: int) -> list[ObjectParams] | None:
+        if objects is None:
+            return None
+        if isinstance(objects, (str, ObjectParams)) or not isinstance(objects, Sequence):
+            raise TypeError(
+                f"objects must be a sequence with one object per simulation, got {objects!r}"
+            )
+        if len(objects) != n:
+            raise ValueError(
+                f"objects must give one object per entry of params ({n}), got {len(objects)}"
+            )
+        if self._spring < 0:
+            raise ValueError(
+                f"objects: the evaluator's object {self.scene.object.name!r} is a "
+                f"{self.scene.object.kind} object; per-simulation objects need a spring object"
+            )
+        resolved = [obj if isinstance(obj, ObjectParams) else object_params(obj)
+                    for obj in objects]
+        for index, obj in enumerate(resolved):
+            if obj.kind != "spring":
+                raise ValueError(
+                    f"objects[{index}] {obj.name!r} is a {obj.kind} object; only spring "
+                    "objects can differ per simulation (make an evaluator for it)"
+                )
+        return resolved
+
+    def _lanes_for(self, n: int) -> _Lanes:
+        lanes = self._lanes.get(n)
+        if lanes is None:
+            lanes = _Lanes(self.model, n=n, threads=self.threads, layout=self._layout,
+                           config=self.config, cycle=self.cycle, spring=self._spring)
+            self._lanes[n] = lanes
+        return lanes
+
+    # --- the hot loop --------------------------------------------------------------------
+    def _begin(self, lanes: _Lanes, params: list[ImpedanceParams]) -> Sensors | None:
+        """Every simulation to the open state, the controller reset, the cycle started."""
+        batch, controller = lanes.batch, lanes.controller
+        batch.state[:] = self._start
+        try:
+            batch.forward()
+        except ValueError as err:
+            if "mjcb" not in str(err):
+                raise
+            raise RuntimeError(
+                "batch mode cannot run while a Python MuJoCo callback is installed "
+                f"({err}); leave the 'with Plant(...)' / 'with InStepEvaluator(...)' blocks "
+                "first"
+            ) from err
+        values = np.array([p.as_tuple() for p in params])
+        controller.set_impedance(values[:, 0], values[:, 1], values[:, 2])
+        controller.reset(lanes.angle)
+        lanes.runner.start()
+        for flags in (lanes.finished, lanes.captured, lanes.errored):
+            flags[:] = False
+        if self.sensors.is_ideal:
+            return None
+        return Sensors(model=self.sensors, period=self.config.control_period, n=lanes.n,
+                       rng=self.rng)
+
+    def _run(self, lanes: _Lanes, params: list[ImpedanceParams]) -> list[CycleResult]:
+        noise = self._begin(lanes, params)
+        batch = lanes.batch
+        start = float(self._start[0])  # s: mjSTATE_INTEGRATION begins with time
+        warnings_before = _warning_counts(batch.warning)
+        errors: dict[int, str] = {}
+        # Locals for the loop: no attribute chains, no allocation per tick.
+        step, tick, sample = batch.step, lanes.runner.tick, None if noise is None else noise.sample
+        force, angle, ctrl = lanes.force, lanes.angle, lanes.ctrl
+        phase, finished, errored = lanes.runner.phase, lanes.finished, lanes.errored
+        equal, count, copyto, ratio, n = np.equal, np.count_nonzero, np.copyto, \
+            self._layout.ratio, lanes.n
+        ids, ndone = None, 0
+        for _ in range(self._max_ticks):
+            voltage = tick(force, angle) if sample is None else tick(*sample(force, angle))
+            equal(phase, _DONE, out=finished)
+            if errors:
+                finished |= errored
+            done = count(finished)
+            if done != ndone:  # some cycles ended: freeze them, step only the others
+                lanes.capture(finished & ~lanes.captured)
+                ndone = done
+                if done == n:
+                    break
+                ids = np.flatnonzero(~finished).astype(np.int32)
+            copyto(ctrl, voltage)
+            try:
+                step(ids, ratio)
+            except mjbatch.SimulationError as err:
+                for sim in err.ids:
+                    errors[int(sim)] = batch.error(int(sim))
+                errored[err.ids] = True
+        return self._results(lanes, params, start=start, warnings_before=warnings_before,
+                             errors=errors)
+
+    def _results(self, lanes: _Lanes, params: list[ImpedanceParams], *, start: float,
+                 warnings_before: np.ndarray, errors: dict[int, str]) -> list[CycleResult]:
+        unfinished = ~lanes.captured
+        if unfinished.any():  # out of ticks: measure them as they stand
+            lanes.capture(unfinished.copy())
+        finite = np.all(np.isfinite(lanes.batch.state), axis=1)
+        warned = _warning_counts(lanes.batch.warning) > warnings_before
+        values = lanes.results
+        metrics = CycleMetrics(**{name: values[name] for name in _METRICS})
+        results = []
+        for i, item in enumerate(params):
+            failed = _failure(finished=not unfinished[i], error=errors.get(i, ""),
+                              finite=bool(finite[i]), warned=bool(warned[i]),
+                              tripped=bool(values["tripped"][i]))
+            results.append(CycleResult.from_metrics(
+                metrics, params=item, failed=failed, start_time=start,
+                duration=float(lanes.end_time[i]) - start, index=i))
+        return results

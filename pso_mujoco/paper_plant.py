@@ -1,0 +1,394 @@
+"""The paper's own plant, eq. (4)–(6), behind the same controller and tuner as the MuJoCo plant.
+
+**Model.** Eq. (1) of the paper with Table I, read as the paper writes it::
+
+    θ(s)/V(s) = Km / (s (J L s² + (J R + B L) s + "B R + Kb")),        eq. (4)
+    F = K1 θ,   F(s)/V(s) = 0.1 K1 / (6e-7 s³ + 0.00604 s² + 0.5 s),  eq. (5), (6)
+
+* The paper's constant term "B R + Kb" is 0.2·2 + 0.1 = 0.5. The dimensionally
+  right term is B R + Km Kb = 0.41 (what the MuJoCo plant and
+  :class:`~pso_mujoco.params.MotorParams` have); ``paper_denominator=False``
+  uses it. The paper's 0.5 is the exact model of a motor with Kb' = Kb/Km =
+  1 V·s/rad instead of 0.1 (:func:`paper_equivalent_motor`).
+* θ is the rotor angle (rad) measured from the contact point, so K1 is in N/rad.
+  The paper writes K1 in N/m ("1000 N/m"); on this plant it multiplies an angle.
+  Nominal K1 = 1000, changed environment K1 = 200 (Sec. V): numerically the
+  "nominal" and "soft" objects of :data:`~pso_mujoco.params.OBJECTS`.
+* **The spring cannot pull (our addition).** The paper's F = K1 θ is linear and
+  would pull the rotor back for θ < 0. Here F = K1 · max(θ, 0): an object only
+  pushes. The grip cycle needs it: opening drives θ to a negative value (a gap
+  before the object) where F = 0.
+* **No reaction.** F does not act back on the motor: the angle integrates the
+  voltage whatever K1 is (the pure integrator of eq. 4). A change of K1 mid-run
+  therefore only rescales F; the state (θ, θ̇, θ̈) carries on untouched.
+
+**Exact simulation.** The state x = (θ, θ̇, θ̈) of the controllable realisation of
+eq. (4) is stepped by its zero-order-hold discretisation at ``timestep``
+(``scipy.signal.cont2discrete``, a matrix exponential): with the voltage held over
+each step, as the controller's sample-and-hold does, the samples are exact.
+
+**Sensors and delay.** The encoder reads ``rotor_angle`` = θ + ``contact_angle``:
+its zero is the open position, ``contact_angle`` rad before the contact point.
+:class:`PaperEvaluator` hands the controller the force and angle of one plant
+step before the tick, as :class:`~pso_mujoco.stepcontrol.InStepControl` does on
+the MuJoCo plant (whose sensors hold the previous physics step): with the default
+0.5 ms step that is the MuJoCo plant's delay; with ``timestep`` equal to the
+control period it is one control tick.
+
+**Controller form.** The plant keeps the pure integrator V → θ, so the direct
+form of eq. (2) on the force error, ``u = m ë + b ė + k e`` (V), already gives
+zero steady-state error: this is the paper's reading and our default here
+(:data:`DEFAULT_FORM`; docs/reproduction.md measures both forms). The indirect
+form (admittance + position servo) works too; it leaves e = k x_r, which the
+swarm drives to k → 0.01. The controller's ``gear`` is 1 (the angle *is* the
+position: x_r in rad, k in N/rad), its servo gains are placed for this plant
+(:func:`paper_controller_config`), and the supply is the MuJoCo plant's 24 V
+(the paper gives no V).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from pso_mujoco.control import (
+    FORMS,
+    ControllerConfig,
+    ScalarHybridForceController,
+    inner_loop_gains,
+)
+from pso_mujoco.cycle import GripCycle, ScalarGripCycleRunner
+from pso_mujoco.params import (
+    DEFAULT_DRIVE,
+    DEFAULT_SIM,
+    TABLE_I,
+    MotorParams,
+    _require_positive,
+    _unknown_name_message,
+    object_params,
+)
+from pso_mujoco.sensors import ScalarSensors, SensorModel
+from pso_mujoco.stepcontrol import Trace
+from pso_mujoco.tuner import CycleResult, ImpedanceParams
+
+__all__ = [
+    "DEFAULT_FORM",
+    "K1_CHANGED",
+    "K1_NOMINAL",
+    "OPEN_GAP",
+    "PAPER_CYCLE",
+    "PaperEvaluator",
+    "PaperPlant",
+    "PaperPlantConfig",
+    "denominator",
+    "force_transfer_function",
+    "paper_controller_config",
+    "paper_equivalent_motor",
+    "position_transfer_function",
+]
+
+#: K1 of eq. (6), N/rad (the paper writes N/m): the paper's nominal 1000.
+K1_NOMINAL = object_params("nominal").stiffness
+#: K1 after the environment change of Sec. V, N/rad: the paper's 200.
+K1_CHANGED = object_params("soft").stiffness
+#: Rotor angle (rad) between the open position and the contact point: the MuJoCo scene's
+#: 5 mm gap (open at 5 mm of travel, the spring objects' faces at 10 mm) on the 50 mm lead.
+OPEN_GAP = DEFAULT_DRIVE.gear * GripCycle().open_position
+#: The grip cycle on this plant: the encoder's zero is the open position (gear 1: rad, rad/s).
+PAPER_CYCLE = GripCycle(open_position=0.0)
+#: The controller form used on this plant unless told otherwise (module docstring).
+DEFAULT_FORM = "direct"
+
+
+def paper_equivalent_motor(motor: MotorParams = TABLE_I) -> MotorParams:
+    """The motor whose exact eq. (1) is the paper's eq. (4): Kb' = Kb/Km (so Km·Kb' = Kb)."""
+    return dataclasses.replace(motor, back_emf_constant=motor.back_emf_constant
+                               / motor.torque_constant)
+
+
+def denominator(*, motor: MotorParams = TABLE_I, paper_denominator: bool = True
+                ) -> np.ndarray:
+    """Coefficients (s³, s², s, 1) of θ/V's denominator: J L, J R + B L, "B R + Kb", 0.
+
+    ``paper_denominator=True`` gives the paper's B R + Kb (0.5 with Table I);
+    False the dimensionally right B R + Km Kb (0.41), as on the MuJoCo plant.
+    """
+    if paper_denominator:
+        speed_term = motor.viscous_friction * motor.resistance + motor.back_emf_constant
+    else:
+        speed_term = motor.speed_damping
+    return np.array([
+        motor.rotor_inertia * motor.inductance,
+        motor.rotor_inertia * motor.resistance + motor.viscous_friction * motor.inductance,
+        speed_term,
+        0.0,
+    ])
+
+
+def position_transfer_function(*, motor: MotorParams = TABLE_I, paper_denominator: bool = True
+                               ) -> signal.TransferFunction:
+    """Eq. (4): θ(s)/V(s) in rad/V."""
+    den = denominator(motor=motor, paper_denominator=paper_denominator)
+    return signal.TransferFunction([motor.torque_constant], den)
+
+
+def force_transfer_function(*, stiffness: float = K1_NOMINAL, motor: MotorParams = TABLE_I,
+                            paper_denominator: bool = True) -> signal.TransferFunction:
+    """Eq. (5) (eq. 6 at K1 = 1000): F(s)/V(s) in N/V, in contact (θ ≥ 0)."""
+    _require_positive("stiffness", stiffness, "N/rad")
+    den = denominator(motor=motor, paper_denominator=paper_denominator)
+    return signal.TransferFunction([motor.torque_constant * stiffness], den)
+
+
+@dataclass(frozen=True)
+class PaperPlantConfig:
+    """The paper's plant: Table I, the spring K1, the exact step and the gap."""
+
+    motor: MotorParams = TABLE_I
+    stiffness: float = K1_NOMINAL  # K1, N/rad (the paper's "N/m")
+    paper_denominator: bool = True  # "B R + Kb" = 0.5 (paper); False: B R + Km Kb = 0.41
+    timestep: float = DEFAULT_SIM.timestep  # s, ZOH step (the MuJoCo plant's physics step)
+    contact_angle: float = OPEN_GAP  # rad, encoder angle of the contact point (0: open)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.motor, MotorParams):
+            raise TypeError(f"PaperPlantConfig.motor must be a MotorParams, got {self.motor!r}")
+        _require_positive("PaperPlantConfig.stiffness", self.stiffness, "N/rad")
+        _require_positive("PaperPlantConfig.timestep", self.timestep, "s")
+        if not isinstance(self.paper_denominator, bool):
+            raise ValueError("PaperPlantConfig.paper_denominator must be a bool, got "
+                             f"{self.paper_denominator!r}")
+        if not (math.isfinite(self.contact_angle) and self.contact_angle >= 0):
+            raise ValueError("PaperPlantConfig.contact_angle must be finite and >= 0 (rad), got "
+                             f"{self.contact_angle!r}")
+
+
+class PaperPlant:
+    """Eq. (4)–(6) simulated exactly: ZOH state space, K1 settable mid-run.
+
+    State x = (θ, θ̇, θ̈): rotor angle from the contact point (rad) and its
+    derivatives. Readers named as on :class:`~pso_mujoco.plant.Plant`:
+    ``time``, ``voltage`` (settable), ``rotor_angle`` (encoder), ``rotor_speed``,
+    ``contact_force``, ``stiffness``; ``set_stiffness(k)``, ``step(n)``, ``reset()``.
+    Starts at rest at the open position (θ = −contact_angle, encoder 0).
+    """
+
+    def __init__(self, config: PaperPlantConfig = PaperPlantConfig()) -> None:
+        self.config = config
+        self._stiffness = float(config.stiffness)
+        a, b, c, d = self.continuous_matrices()
+        ad, bd, *_ = signal.cont2discrete((a, b, c, d), config.timestep, method="zoh")
+        self._ad, self._bd = np.array(ad), np.array(bd).ravel()
+        # The hot path steps on floats: a 3×3 numpy product costs more than the arithmetic.
+        self._a = tuple(float(v) for v in self._ad.ravel())
+        self._b = tuple(float(v) for v in self._bd)
+        self.voltage = 0.0  # V, held over each step
+        self.reset()
+
+    @classmethod
+    def make(cls, **config) -> PaperPlant:
+        """A plant from keyword options of :class:`PaperPlantConfig`."""
+        return cls(PaperPlantConfig(**config))
+
+    # --- the linear model ----------------------------------------------------------------
+    def continuous_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A, B, C, D) of eq. (4) in x = (θ, θ̇, θ̈); output θ (rad)."""
+        a3, a2, a1, _ = denominator(motor=self.config.motor,
+                                    paper_denominator=self.config.paper_denominator)
+        a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -a1 / a3, -a2 / a3]])
+        b = np.array([[0.0], [0.0], [self.config.motor.torque_constant / a3]])
+        return a, b, np.array([[1.0, 0.0, 0.0]]), np.zeros((1, 1))
+
+    def force_state_space(self, *, discrete: bool = False) -> signal.StateSpace:
+        """F/V in contact at the present K1 (N/V): continuous, or the exact ZOH at ``timestep``."""
+        a, b, c, d = self.continuous_matrices()
+        c = c * self._stiffness
+        if discrete:
+            return signal.StateSpace(self._ad.copy(), self._bd[:, None].copy(), c, d,
+                                     dt=self.config.timestep)
+        return signal.StateSpace(a, b, c, d)
+
+    # --- lifetime and stepping -----------------------------------------------------------
+    def reset(self, *, theta: float | None = None) -> None:
+        """Rest at ``theta`` rad from the contact point (default: the open position), t = 0."""
+        start = -self.config.contact_angle if theta is None else float(theta)
+        if not math.isfinite(start):
+            raise ValueError(f"theta must be finite (rad), got {theta!r}")
+        self._x = [start, 0.0, 0.0]
+        self._time = 0.0
+        self._steps = 0
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` exact steps with the voltage held."""
+        a00, a01, a02, a10, a11, a12, a20, a21, a22 = self._a
+        b0, b1, b2 = self._b
+        x0, x1, x2 = self._x
+        u = float(self.voltage)
+        for _ in range(n):
+            x0, x1, x2 = (a00 * x0 + a01 * x1 + a02 * x2 + b0 * u,
+                          a10 * x0 + a11 * x1 + a12 * x2 + b1 * u,
+                          a20 * x0 + a21 * x1 + a22 * x2 + b2 * u)
+        self._x = [x0, x1, x2]
+        self._steps += n
+        # Time from the step count: no drift from summing 0.5 ms a million times.
+        self._time = self._steps * self.config.timestep
+
+    @property
+    def timestep(self) -> float:
+        return self.config.timestep
+
+    @property
+    def time(self) -> float:
+        return self._time
+
+    # --- named state ---------------------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """(θ rad, θ̇ rad/s, θ̈ rad/s²), a copy."""
+        return np.array(self._x)
+
+    @property
+    def theta(self) -> float:
+        """The paper's θ: rotor angle from the contact point (rad); < 0 is a gap."""
+        return self._x[0]
+
+    @property
+    def rotor_angle(self) -> float:
+        """Encoder reading (rad): θ + contact_angle, zero at the open position."""
+        return self._x[0] + self.config.contact_angle
+
+    @property
+    def rotor_speed(self) -> float:
+        """θ̇ (rad/s)."""
+        return self._x[1]
+
+    @property
+    def contact_force(self) -> float:
+        """Load cell (N): K1·θ in contact, 0 in the gap (the object only pushes)."""
+        theta = self._x[0]
+        return self._stiffness * theta if theta > 0.0 else 0.0
+
+    @property
+    def stiffness(self) -> float:
+        """K1 (N/rad)."""
+        return self._stiffness
+
+    def set_stiffness(self, stiffness: float) -> None:
+        """Change K1 (N/rad) now, mid-run: F rescales at once, the rotor's state carries on."""
+        _require_positive("stiffness", stiffness, "N/rad")
+        self._stiffness = float(stiffness)
+
+
+def paper_controller_config(*, form: str = DEFAULT_FORM, bang_bang: bool = True,
+                            motor: MotorParams = TABLE_I, paper_denominator: bool = True,
+                            **options) -> ControllerConfig:
+    """The hybrid controller on the paper's plant: gear 1, servo placed for eq. (4), 24 V.
+
+    The position servo (used to open, and by the indirect form) gets the project's
+    60 rad/s, ζ 0.8 placement (:func:`~pso_mujoco.control.inner_loop_gains`) on this
+    plant's K0 = Km/(B R + Kb) and τ = (J R + B L)/(B R + Kb). ``options`` are
+    further :class:`~pso_mujoco.control.ControllerConfig` fields.
+    """
+    if form not in FORMS:
+        raise ValueError(_unknown_name_message("form", form, FORMS))
+    model_motor = paper_equivalent_motor(motor) if paper_denominator else motor
+    kp, kd = inner_loop_gains(motor=model_motor)
+    settings = dict(form=form, bang_bang=bang_bang, gear=1.0, kp=kp, kd=kd,
+                    supply_voltage=DEFAULT_DRIVE.supply_voltage)
+    settings.update(options)
+    return ControllerConfig(**settings)
+
+
+class PaperEvaluator:
+    """Grip cycles on a running :class:`PaperPlant`: the tuner's ``CycleEvaluator``.
+
+    The same :class:`~pso_mujoco.cycle.ScalarGripCycleRunner` and
+    :class:`~pso_mujoco.control.ScalarHybridForceController` as the MuJoCo plant's
+    :class:`~pso_mujoco.stepcontrol.InStepEvaluator`, ticked every control period
+    with the readings of one plant step earlier (module docstring). Usable as a
+    context manager like the MuJoCo evaluator (it installs nothing).
+    """
+
+    def __init__(self, *, plant: PaperPlant, rng: np.random.Generator | None = None,
+                 controller: ControllerConfig | None = None, cycle: GripCycle = PAPER_CYCLE,
+                 sensors: SensorModel = SensorModel()) -> None:
+        if not isinstance(plant, PaperPlant):
+            raise TypeError(f"plant must be a PaperPlant, got {plant!r}")
+        config = controller or paper_controller_config(
+            motor=plant.config.motor, paper_denominator=plant.config.paper_denominator)
+        ratio = config.control_period / plant.timestep
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                f"control_period must be a whole number of plant steps ({plant.timestep} s), "
+                f"got {config.control_period!r} s"
+            )
+        self.plant = plant
+        self.cycle = cycle
+        self.ratio = int(round(ratio))
+        self.controller = ScalarHybridForceController(config=config)
+        self.runner = ScalarGripCycleRunner(cycle=cycle, controller=self.controller)
+        self.sensors = ScalarSensors(model=sensors, period=config.control_period, rng=rng)
+        self._sample = self.sensors.sample if not sensors.is_ideal else None
+        self._max_cycle_time = cycle.open_timeout + cycle.close_timeout + cycle.hold_time + 1.0
+        self.trace: Trace | None = None
+        self.cycles_run = 0
+        self.controller.reset(plant.rotor_angle)
+        self._reading = (plant.contact_force, plant.rotor_angle)
+
+    def __enter__(self) -> PaperEvaluator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        return None
+
+    @property
+    def time(self) -> float:
+        return self.plant.time
+
+    def record(self, capacity: int) -> Trace:
+        """Start recording every control tick into a new bounded trace (``None`` stops)."""
+        self.trace = Trace(capacity)
+        return self.trace
+
+    def run_cycle(self, params: ImpedanceParams) -> CycleResult:
+        """One grip cycle with ``params`` on the running plant."""
+        plant, runner, controller = self.plant, self.runner, self.controller
+        controller.clear_trip()
+        controller.set_impedance(params.m, params.b, params.k)
+        start = plant.time
+        runner.start()
+        failed = ""
+        while not runner.done:
+            self._tick()
+            if plant.time - start > self._max_cycle_time:
+                failed = "cycle did not finish"
+                break
+        if not all(math.isfinite(v) for v in plant.state):
+            failed = "non-finite state"
+        metrics = runner.metrics()
+        if bool(metrics.tripped[0]):
+            failed = "force limit"
+        self.cycles_run += 1
+        return CycleResult.from_metrics(metrics, params=params, failed=failed, start_time=start,
+                                        duration=plant.time - start)
+
+    def _tick(self) -> None:
+        """One control period: the controller on the delayed reading, then the held voltage."""
+        plant, runner = self.plant, self.runner
+        force, angle = self._reading
+        if self._sample is not None:
+            force, angle = self._sample(force, angle)
+        t = plant.time
+        plant.voltage = voltage = runner.tick(force, angle)
+        if self.ratio > 1:
+            plant.step(self.ratio - 1)
+        # The next tick reads the state one plant step before it, as MuJoCo's sensors do.
+        self._reading = (plant.contact_force, plant.rotor_angle)
+        plant.step(1)
+        trace = self.trace
+        if trace is not None:
+            trace.append(t, force, runner.command, voltage, angle, runner.controller.in_band)

@@ -1,0 +1,208 @@
+"""Online PSO tuning on the MuJoCo plant: contact-force convergence, adaptation, safety."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from pso_mujoco.analytic import hybrid_peak_force_bound
+from pso_mujoco.control import ControllerConfig
+from pso_mujoco.cycle import GripCycle
+from pso_mujoco.params import (
+    DEFAULT_DRIVE,
+    LOAD_CELL_RATING_N,
+    OBJECTS,
+    SPRING_PAD_MASS,
+    TABLE_I,
+)
+from pso_mujoco.plant import Plant
+from pso_mujoco.pso import PSOConfig
+from pso_mujoco.stepcontrol import InStepEvaluator
+from pso_mujoco.tuner import ImpedanceParams, IterationReport, OnlineTuner, TunerConfig
+
+REFERENCE = os.path.join(os.path.dirname(__file__), "data", "reference_optimum.json")
+COMMAND = GripCycle().force_command
+
+
+@dataclass
+class Run:
+    reports: list[IterationReport]
+    best: ImpedanceParams
+    peaks: list[float]
+
+
+def _tune(plant: Plant, evaluator: InStepEvaluator, *, seed: int, particles: int,
+          iterations: int, budget: int | None = None, before=None) -> tuple[OnlineTuner, Run]:
+    config = TunerConfig(pso=PSOConfig(particles=particles, iterations=budget or iterations,
+                                       log_space=True))
+    tuner = OnlineTuner(evaluator=evaluator, rng=np.random.default_rng(seed), config=config)
+    peaks: list[float] = []
+    reports = []
+    for index in range(iterations):
+        if before:
+            before(index)
+        reports.append(tuner.step_iteration(on_cycle=lambda r: peaks.append(r.peak_force)))
+    return tuner, Run(reports=reports, best=tuner.best, peaks=peaks)
+
+
+def _final_grip(plant: Plant, params: ImpedanceParams, hold: float = 3.0):
+    """A grip with ``params`` and a long hold; returns (t, force) over the hold."""
+    cycle = GripCycle(hold_time=hold)
+    with InStepEvaluator(plant=plant, cycle=cycle) as evaluator:
+        trace = evaluator.control.record(int(20 * hold * 1000))
+        result = evaluator.run_cycle(params)
+    t, force = trace.column("t"), trace.column("force")
+    start = result.start_time + result.duration - hold
+    keep = t >= start
+    return t[keep], force[keep], result
+
+
+def _settling(t: np.ndarray, force: np.ndarray, band: float) -> float:
+    """Time after which the force stays within ±band of the command to the end."""
+    outside = np.nonzero(np.abs(force - COMMAND) > band)[0]
+    if len(outside) == 0:
+        return float(t[0])
+    if outside[-1] == len(t) - 1:
+        return math.inf
+    return float(t[outside[-1] + 1])
+
+
+@pytest.mark.parametrize("name", ["soft", "nominal", "hard"])
+def test_tuned_grip_converges_on_every_linear_object(name):
+    with Plant.make(object=name) as plant:
+        with InStepEvaluator(plant=plant) as evaluator:
+            _, run = _tune(plant, evaluator, seed=3, particles=12, iterations=8)
+        t, force, result = _final_grip(plant, run.best)
+    assert not result.failed
+    settle = _settling(t, force, band=0.02 * COMMAND)
+    assert t[-1] - settle >= 1.0, f"within ±2 % for only {t[-1] - settle:.2f} s"
+    steady = force[t >= t[-1] - 0.5]
+    assert abs(np.mean(steady) - COMMAND) <= 0.1
+
+
+def _reference_ise() -> float:
+    with open(REFERENCE) as handle:
+        return float(json.load(handle)["ise"])
+
+
+def test_online_tuning_on_nominal_approaches_the_offline_reference():
+    reference = _reference_ise()
+    with Plant.make(object="nominal") as plant, InStepEvaluator(plant=plant) as evaluator:
+        _, run = _tune(plant, evaluator, seed=0, particles=24, iterations=20)
+    best = [r.best_cost for r in run.reports]
+    assert np.all(np.diff(best) <= 0), "the global-best ISE never increases"
+    assert not any(r.forgot for r in run.reports), "no environment change, no forgetting"
+    assert min(best) <= 1.10 * reference, (min(best), reference)
+
+
+def _adaptation(change_to: str, *, seed: int = 1):
+    """Tune on nominal, change the object mid-run, keep tuning; compare with frozen params."""
+    with Plant.make(object="nominal") as plant:
+        with InStepEvaluator(plant=plant) as evaluator:
+            tuner, before = _tune(plant, evaluator, seed=seed, particles=12, iterations=6,
+                                  budget=12)
+            frozen = before.best
+            plant.swap_object(change_to)
+            reports = [tuner.step_iteration() for _ in range(6)]
+            adapted = tuner.best
+            # The same cycles on the new object: three each, alternating.
+            adaptive, fixed = [], []
+            for _ in range(3):
+                adaptive.append(evaluator.run_cycle(adapted).cost)
+                fixed.append(evaluator.run_cycle(frozen).cost)
+    return reports, float(np.mean(adaptive)), float(np.mean(fixed))
+
+
+def test_adaptive_beats_non_adaptive_after_nominal_to_soft():
+    """The paper's Fig. 5 vs Fig. 6 (1000 → 200 N/m)."""
+    reports, adaptive, fixed = _adaptation("soft")
+    assert reports[0].forgot, "the re-run best degraded on the soft object: memories cleared"
+    assert adaptive < fixed, (adaptive, fixed)
+
+
+def _peak_bound(name: str) -> float:
+    obj = OBJECTS[name]
+    config = ControllerConfig()
+    with Plant.make(object=name) as plant:
+        jaw_mass = float(plant.model.body_subtreemass[plant.model.body("gripper/carriage").id])
+        timestep = plant.timestep
+    return hybrid_peak_force_bound(
+        motor=TABLE_I, drive=DEFAULT_DRIVE, stiffness=obj.stiffness, object_damping=obj.damping,
+        pad_mass=SPRING_PAD_MASS,
+        jaw_mass=TABLE_I.rotor_inertia * DEFAULT_DRIVE.gear**2 + jaw_mass,
+        force_command=COMMAND, error_lower=config.error_lower,
+        control_period=config.control_period, sensor_delay=timestep)
+
+
+def _learning_peaks(name: str, *, bang_bang: bool, seed: int) -> list[float]:
+    controller = ControllerConfig(bang_bang=bang_bang)
+    cycle = GripCycle(close_timeout=2.0)
+    with Plant.make(object=name) as plant:
+        with InStepEvaluator(plant=plant, controller=controller, cycle=cycle) as evaluator:
+            _, run = _tune(plant, evaluator, seed=seed, particles=12, iterations=3)
+    return run.peaks
+
+
+@pytest.mark.parametrize("name", ["nominal", "hard"])
+def test_hybrid_learning_stays_under_the_derived_peak_bound(name):
+    bound = _peak_bound(name)
+    assert bound < 0.2 * LOAD_CELL_RATING_N, "the bound itself is far inside the rating"
+    hybrid, impedance = [], []
+    for seed in (0, 1):
+        hybrid += _learning_peaks(name, bang_bang=True, seed=seed)
+        impedance += _learning_peaks(name, bang_bang=False, seed=seed)
+    assert max(hybrid) <= bound, (max(hybrid), bound)
+    assert max(hybrid) < max(impedance), (max(hybrid), max(impedance))
+
+
+def test_same_seed_same_learning_history():
+    def history(seed):
+        with Plant.make(object="hard") as plant, InStepEvaluator(plant=plant) as evaluator:
+            _, run = _tune(plant, evaluator, seed=seed, particles=6, iterations=2)
+        return np.concatenate([r.costs for r in run.reports])
+
+    first, again, other = history(5), history(5), history(6)
+    assert np.array_equal(first, again)
+    assert not np.array_equal(first, other)
+
+
+def test_force_limit_trip_scores_zero_and_learning_goes_on():
+    controller = ControllerConfig(force_limit=10.5)  # the approach overshoots this
+    with Plant.make(object="hard") as plant:
+        with InStepEvaluator(plant=plant, controller=controller) as evaluator:
+            tripped = evaluator.run_cycle(ImpedanceParams(m=0.01, b=2.0, k=0.01))
+            assert tripped.tripped and tripped.failed == "force limit"
+            assert tripped.cost == math.inf
+            assert plant.voltage == 0.0, "the drive is cut"
+            _, run = _tune(plant, evaluator, seed=0, particles=4, iterations=2)
+    assert sum(r.trips for r in run.reports) >= 1
+    assert all(np.isfinite(r.best_cost) or r.best_cost == math.inf for r in run.reports)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"lower": 0.0}, "0 < lower < upper"),
+        ({"lower": 10.0, "upper": 1.0}, "0 < lower < upper"),
+        ({"upper": float("nan")}, "0 < lower < upper"),
+        ({"w1": -1.0}, "w1 must be finite and > 0"),
+        ({"degrade_tolerance": -0.1}, "degrade_tolerance must be finite and >= 0"),
+    ],
+)
+def test_bad_tuner_config_is_reported(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        TunerConfig(**kwargs)
+
+
+def test_tuner_needs_a_generator_and_positive_iterations():
+    with Plant.make(object="hard") as plant, InStepEvaluator(plant=plant) as evaluator:
+        with pytest.raises(TypeError, match="rng must be a numpy.random.Generator"):
+            OnlineTuner(evaluator=evaluator, rng=np.random)
+        tuner = OnlineTuner(evaluator=evaluator, rng=np.random.default_rng(0))
+        with pytest.raises(ValueError, match="iterations must be an int >= 1, got 0"):
+            tuner.run(0)
