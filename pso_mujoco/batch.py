@@ -71,7 +71,7 @@ from pso_mujoco.params import (
 )
 from pso_mujoco.plant import NAMES
 from pso_mujoco.scene import SceneConfig, load_model
-from pso_mujoco.sensors import Sensors, SensorModel
+from pso_mujoco.sensors import SensorModel, Sensors
 from pso_mujoco.tuner import CycleResult, ImpedanceParams
 
 __all__ = ["BatchEvaluator", "open_state", "run_sequential"]

@@ -232,13 +232,10 @@ class GripTask(base.Task):
         self.action = action
         self.config = config
         self._runner = runner
-        if action == "voltage":
-            self._spec = specs.BoundedArray(shape=(1,), dtype=np.float64,
-                                            minimum=-supply_voltage, maximum=supply_voltage,
-                                            name="voltage")
-        else:
-            self._spec = specs.BoundedArray(shape=(1,), dtype=np.float64, minimum=0.0,
-                                            maximum=LOAD_CELL_RATING_N, name="force_command")
+        low, high, name = ((-supply_voltage, supply_voltage, "voltage") if action == "voltage"
+                           else (0.0, LOAD_CELL_RATING_N, "force_command"))
+        self._spec = specs.BoundedArray(shape=(1,), dtype=np.float64, minimum=np.array([low]),
+                                        maximum=np.array([high]), name=name)
 
     @property
     def controller(self) -> ScalarHybridForceController | None:

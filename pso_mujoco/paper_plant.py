@@ -42,8 +42,16 @@ zero steady-state error: this is the paper's reading and our default here
 form (admittance + position servo) works too; it leaves e = k x_r, which the
 swarm drives to k → 0.01. The controller's ``gear`` is 1 (the angle *is* the
 position: x_r in rad, k in N/rad), its servo gains are placed for this plant
-(:func:`paper_controller_config`), and the supply is the MuJoCo plant's 24 V
-(the paper gives no V).
+(:func:`paper_controller_config`).
+
+**Supply voltage.** The paper gives no V. At the MuJoCo plant's 24 V this plant's
+force rises 4.8 N per millisecond at K1 = 1000 (K1·Km·V/(B R + Kb)): it jumps the
+4 N error band within a control tick and the bang-bang overshoots far past it
+whatever (m, b, k) are, so there is little for the swarm to learn (docs/reproduction.md). We use
+:data:`PAPER_SUPPLY_VOLTAGE` = 3 V, the largest whole volt at which a full reverse
+applied at band entry brakes the rotor inside the band (:func:`reversal_peak_force`).
+The gap before the object (:data:`OPEN_GAP`) is crossed at that voltage in the
+MuJoCo plant's gap time.
 """
 
 from __future__ import annotations
@@ -81,6 +89,7 @@ __all__ = [
     "K1_NOMINAL",
     "OPEN_GAP",
     "PAPER_CYCLE",
+    "PAPER_SUPPLY_VOLTAGE",
     "PaperEvaluator",
     "PaperPlant",
     "PaperPlantConfig",
@@ -89,15 +98,22 @@ __all__ = [
     "paper_controller_config",
     "paper_equivalent_motor",
     "position_transfer_function",
+    "reversal_peak_force",
 ]
 
 #: K1 of eq. (6), N/rad (the paper writes N/m): the paper's nominal 1000.
 K1_NOMINAL = object_params("nominal").stiffness
 #: K1 after the environment change of Sec. V, N/rad: the paper's 200.
 K1_CHANGED = object_params("soft").stiffness
-#: Rotor angle (rad) between the open position and the contact point: the MuJoCo scene's
-#: 5 mm gap (open at 5 mm of travel, the spring objects' faces at 10 mm) on the 50 mm lead.
-OPEN_GAP = DEFAULT_DRIVE.gear * GripCycle().open_position
+#: Supply (V) on this plant, the bang-bang's ±V: the paper gives none. The largest whole volt
+#: at which a full reverse, applied when the sampled force enters the ±2 N band from below,
+#: stops the rotor before the force leaves the band at its far edge (K1 = 1000, 1 kHz
+#: control, the sampling delay below): :func:`reversal_peak_force`, tests and docs. At the
+#: MuJoCo plant's 24 V the force rises 4.8 N per control tick and jumps the 4 N band.
+PAPER_SUPPLY_VOLTAGE = 3.0
+#: s, full-voltage time across the gap, as on the MuJoCo plant: its jaw opens 5 mm before
+#: the spring objects' faces (open at 5 mm of travel, faces at 10 mm) and closes at 46.6 mm/s.
+_GAP_TIME = GripCycle().open_position / DEFAULT_DRIVE.jaw_speed(TABLE_I)
 #: The grip cycle on this plant: the encoder's zero is the open position (gear 1: rad, rad/s).
 PAPER_CYCLE = GripCycle(open_position=0.0)
 #: The controller form used on this plant unless told otherwise (module docstring).
@@ -127,6 +143,11 @@ def denominator(*, motor: MotorParams = TABLE_I, paper_denominator: bool = True
         speed_term,
         0.0,
     ])
+
+
+#: Rotor angle (rad) from the open position to the contact point: crossed at full voltage
+#: (free speed Km·V/(B R + Kb), 0.6 rad/s) in the MuJoCo plant's gap time, 107 ms.
+OPEN_GAP = (TABLE_I.torque_constant * PAPER_SUPPLY_VOLTAGE / denominator()[2]) * _GAP_TIME
 
 
 def position_transfer_function(*, motor: MotorParams = TABLE_I, paper_denominator: bool = True
@@ -286,7 +307,7 @@ class PaperPlant:
 def paper_controller_config(*, form: str = DEFAULT_FORM, bang_bang: bool = True,
                             motor: MotorParams = TABLE_I, paper_denominator: bool = True,
                             **options) -> ControllerConfig:
-    """The hybrid controller on the paper's plant: gear 1, servo placed for eq. (4), 24 V.
+    """The hybrid controller on the paper's plant: gear 1, servo placed for eq. (4), 3 V.
 
     The position servo (used to open, and by the indirect form) gets the project's
     60 rad/s, ζ 0.8 placement (:func:`~pso_mujoco.control.inner_loop_gains`) on this
@@ -298,7 +319,7 @@ def paper_controller_config(*, form: str = DEFAULT_FORM, bang_bang: bool = True,
     model_motor = paper_equivalent_motor(motor) if paper_denominator else motor
     kp, kd = inner_loop_gains(motor=model_motor)
     settings = dict(form=form, bang_bang=bang_bang, gear=1.0, kp=kp, kd=kd,
-                    supply_voltage=DEFAULT_DRIVE.supply_voltage)
+                    supply_voltage=PAPER_SUPPLY_VOLTAGE)
     settings.update(options)
     return ControllerConfig(**settings)
 
@@ -392,3 +413,35 @@ class PaperEvaluator:
         trace = self.trace
         if trace is not None:
             trace.append(t, force, runner.command, voltage, angle, runner.controller.in_band)
+
+
+def reversal_peak_force(*, voltage: float, config: PaperPlantConfig = PaperPlantConfig(),
+                        control_period: float = 1e-3, entry_force: float | None = None) -> float:
+    """Peak force (N) when a full reverse is applied as the sampled force enters the band.
+
+    Closes from the open position at +``voltage``; at the first control tick whose
+    reading (one plant step old, as :class:`PaperEvaluator` samples) is at least
+    ``entry_force`` (default: the 10 N command less E_U = 2 N) the drive reverses to
+    −``voltage``. Returns the highest force before the rotor turns back. The hybrid
+    controller can hand over inside the band only if this stays below the band's far
+    edge (12 N).
+    """
+    _require_positive("voltage", voltage, "V")
+    _require_positive("control_period", control_period, "s")
+    defaults = ControllerConfig()
+    entry = (PAPER_CYCLE.force_command - defaults.error_upper if entry_force is None
+             else float(entry_force))
+    plant = PaperPlant(config)
+    ratio = int(round(control_period / plant.timestep))
+    plant.voltage = voltage
+    reading, peak = plant.contact_force, 0.0
+    while plant.time < 10.0:
+        if plant.voltage > 0 and reading >= entry:
+            plant.voltage = -voltage
+        plant.step(ratio - 1)
+        reading = plant.contact_force
+        plant.step(1)
+        peak = max(peak, plant.contact_force)
+        if plant.voltage < 0 and plant.rotor_speed <= 0:
+            return peak
+    raise RuntimeError(f"the force never reached {entry} N within 10 s at {voltage} V")

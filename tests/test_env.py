@@ -132,6 +132,8 @@ def test_a_seeded_reset_followed_by_the_same_actions_repeats_the_episode(action)
         env.task.random.seed(7)
         first = _episode(env, actions)
         _episode(env, actions[::-1])  # another episode in between: state must not leak
+        if action == "force":
+            env.task.controller.tripped = True  # as after an over-force grip: latched
         env.task.random.seed(7)
         second = _episode(env, actions)
     _assert_same_episode(first, second)
@@ -222,8 +224,8 @@ def test_observations_are_the_named_mujoco_state():
         assert obs["rotor_angle"][0] == named.sensordata[NAMES.encoder][0]
         assert obs["jaw_position"][0] == named.qpos[NAMES.carriage][0]
         assert obs["jaw_velocity"][0] == named.qvel[NAMES.carriage][0]
-        assert obs["current"][0] == named.act[NAMES.motor][0]
-        assert obs["voltage"][0] == named.ctrl[NAMES.motor][0] == V
+        assert obs["current"][0] == named.act[NAMES.motor]
+        assert obs["voltage"][0] == named.ctrl[NAMES.motor] == V
         assert obs["force_error"][0] == GripTaskConfig().target_force - obs["contact_force"][0]
 
 
@@ -273,9 +275,10 @@ def test_the_episode_ends_with_discount_zero_above_the_load_cell_rating():
 
 # --- two environments, callbacks --------------------------------------------------------------
 def test_two_environments_in_one_process_do_not_disturb_each_other():
-    specs = [dict(object="soft", action="voltage", random=11),
-             dict(object="hard", action="force", random=12)]
-    actions = [_actions("voltage", 300, seed=3), _actions("force", 300, seed=4)]
+    specs = [dict(object="hard", action="voltage", random=11),
+             dict(object="soft", action="force", random=12)]
+    steps, close_at = 500, 400
+    actions = [_actions("voltage", steps, seed=3), _actions("force", steps, seed=4)]
     alone = []
     for spec, acts in zip(specs, actions, strict=True):
         with load(**spec) as env:
@@ -283,18 +286,19 @@ def test_two_environments_in_one_process_do_not_disturb_each_other():
     envs = [load(**spec) for spec in specs]
     together = [[env.reset().observation] for env in envs]
     try:
-        for i in range(300):
+        for i in range(steps):  # interleaved, step by step
+            if i == close_at:
+                envs[0].close()  # one closes mid-run: the other's callbacks stay
             for env, acts, record in zip(envs, actions, together, strict=True):
-                if i == 200 and env is envs[0]:
-                    env.close()  # one closes mid-run: the other's callbacks stay
                 if not env.closed:
                     record.append(env.step(np.array([acts[i]])).observation)
     finally:
         for env in envs:
             env.close()
-    _assert_same_episode(alone[0][:201], together[0])
+    _assert_same_episode(alone[0][:close_at + 1], together[0])
     _assert_same_episode(alone[1], together[1])
-    assert alone[0][-1]["contact_force"][0] > 1.0 and alone[1][-1]["contact_force"][0] > 1.0
+    # Both were in contact while they ran together.
+    assert together[0][-1]["contact_force"][0] > 1.0 and together[1][-1]["contact_force"][0] > 1.0
 
 
 @pytest.mark.parametrize("action", ACTIONS)
@@ -357,6 +361,12 @@ def test_render_returns_a_non_blank_frame_off_screen_and_leaves_the_run_unchange
         for voltage in actions:
             observations.append(env.step(np.array([voltage])).observation)
         second = env.physics.render(height=96, width=128, camera_id="side")
+        # The drawn screw was turned to the rotor angle and its pose recomputed for the frame.
+        data = env.physics.data
+        screw = env.physics.model.name2id(NAMES.screw, "body")
+        turned = data.mocap_quat[env.physics.model.body_mocapid[screw]]
+        assert abs(turned[0]) < 0.99, "7 mm of travel is 50 degrees of screw"
+        np.testing.assert_allclose(data.xquat[screw], turned, atol=1e-12)
     assert first.shape == (96, 128, 3) and first.dtype == np.uint8
     assert first.std() > 10 and len(np.unique(first.reshape(-1, 3), axis=0)) > 50
     moved = np.any(first != second, axis=-1).mean()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -100,6 +101,7 @@ def test_online_tuning_on_nominal_approaches_the_offline_reference():
     assert min(best) <= 1.10 * reference, (min(best), reference)
 
 
+@functools.cache
 def _adaptation(change_to: str, *, seed: int = 1):
     """Tune on nominal, change the object mid-run, keep tuning; compare with frozen params."""
     with Plant.make(object="nominal") as plant:
@@ -118,11 +120,44 @@ def _adaptation(change_to: str, *, seed: int = 1):
     return reports, float(np.mean(adaptive)), float(np.mean(fixed))
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "Not reproduced on the physical plant: after nominal -> soft the hold phase is limited by "
+    "the jaw's top speed, not by (m, b, k), so re-tuning has nothing to gain (measured "
+    "adaptive/non-adaptive ISE 1.010 with this seed, 0.999 with seed 1). See "
+    "test_soft_hold_is_speed_limited_for_both_controllers and docs/reproduction.md."))
 def test_adaptive_beats_non_adaptive_after_nominal_to_soft():
-    """The paper's Fig. 5 vs Fig. 6 (1000 → 200 N/m)."""
-    reports, adaptive, fixed = _adaptation("soft")
-    assert reports[0].forgot, "the re-run best degraded on the soft object: memories cleared"
+    """The paper's Fig. 5 vs Fig. 6 (1000 → 200 N/m), exactly as the claim reads."""
+    reports, adaptive, fixed = _adaptation("soft", seed=2)
+    assert reports[0].forgot
     assert adaptive < fixed, (adaptive, fixed)
+
+
+def test_after_nominal_to_soft_the_tuner_forgets_and_relearns():
+    """Memories from the old object do not block adaptation."""
+    reports, adaptive, fixed = _adaptation("soft", seed=2)
+    assert reports[0].forgot, "the re-run best degraded on the soft object: memories cleared"
+    assert not any(r.forgot for r in reports[1:]), "then the environment stays put"
+    # The remembered best is now a soft-object cost, not the stale nominal one (about 0.06).
+    assert reports[-1].best_cost == pytest.approx(adaptive, rel=0.05)
+
+
+def test_soft_hold_is_speed_limited_for_both_controllers():
+    """Why the soft object shows no adaptation gap.
+
+    The hold starts when the error enters the band, e0 = E_U = 2 N short of the
+    command. The last 2 N need e0/K = 10 mm more squeeze, and the jaw moves at most
+    v_max = Km·(V/R)/(B·N). Even a controller that keeps full speed to the command and
+    stops dead collects ∫(e0 − K v_max t)² dt = e0³/(3 K v_max). Both controllers sit
+    within 25 % of that floor: there is no room for re-tuning to win.
+    """
+    _, adaptive, fixed = _adaptation("soft", seed=2)
+    motor, drive = TABLE_I, DEFAULT_DRIVE
+    v_max = motor.torque_constant * drive.supply_voltage / motor.resistance / (
+        motor.viscous_friction * drive.gear)
+    e0 = ControllerConfig().error_upper
+    floor = e0**3 / (3.0 * OBJECTS["soft"].stiffness * v_max)
+    for ise in (adaptive, fixed):
+        assert floor <= ise <= 1.25 * floor, (ise, floor)
 
 
 def _peak_bound(name: str) -> float:

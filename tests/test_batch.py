@@ -1,0 +1,151 @@
+"""Batch mode equals the sequential evaluation of each particle, and plugs into the tuner."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pso_mujoco.batch import BatchEvaluator, run_sequential
+from pso_mujoco.control import ControllerConfig
+from pso_mujoco.cycle import GripCycle
+from pso_mujoco.params import DEFAULT_DRIVE
+from pso_mujoco.plant import Plant
+from pso_mujoco.pso import PSOConfig
+from pso_mujoco.sensors import SensorModel
+from pso_mujoco.tuner import CycleResult, ImpedanceParams, OnlineTuner, TunerConfig
+
+#: Short cycles keep the file fast: 0.3 s of hold after a ~0.3 s close.
+CYCLE = GripCycle(hold_time=0.3)
+
+#: The nominal optimum, a sluggish particle and a stiff one: three different responses.
+PARTICLES = [
+    ImpedanceParams(m=0.01, b=14.0, k=2.5),
+    ImpedanceParams(m=1.0, b=1.0, k=1.0),
+    ImpedanceParams(m=100.0, b=500.0, k=900.0),
+]
+
+FLOAT_FIELDS = ("ise", "close_ise", "peak_force", "max_abs_error", "bangbang_fraction",
+                "start_time", "duration")
+EXACT_FIELDS = ("params", "reached_band", "tripped", "failed")
+
+
+def _assert_same(batch: CycleResult, sequential: CycleResult) -> None:
+    """The batch result is the sequential one: floats within 1e-9, the rest exactly."""
+    for name in FLOAT_FIELDS:
+        got, want = getattr(batch, name), getattr(sequential, name)
+        assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-12), (name, got, want)
+    for name in EXACT_FIELDS:
+        assert getattr(batch, name) == getattr(sequential, name), name
+
+
+@pytest.fixture(scope="module")
+def evaluator() -> BatchEvaluator:
+    return BatchEvaluator(object="nominal", threads=2, cycle=CYCLE)
+
+
+def test_batch_equals_sequential_per_particle(evaluator):
+    results = evaluator.run_cycles(PARTICLES)
+    assert len(results) == len(PARTICLES)
+    for params, result in zip(PARTICLES, results, strict=True):
+        reference = run_sequential(params, start_state=evaluator.start_state, object="nominal",
+                                   cycle=CYCLE)
+        assert reference.failed == "" and reference.reached_band
+        _assert_same(result, reference)
+    # The particles really differ, so a batch that mixed them up would fail above.
+    assert len({round(result.ise, 6) for result in results}) == len(PARTICLES)
+
+
+def test_per_simulation_objects_match_their_own_models(evaluator):
+    params = PARTICLES[0]
+    soft, hard = evaluator.run_cycles([params, params], objects=["soft", "hard"])
+    for name, result in (("soft", soft), ("hard", hard)):
+        # The reference compiles that object's own model: the per-simulation fields
+        # written into the nominal batch must give exactly its physics.
+        _assert_same(result, run_sequential(params, start_state=evaluator.start_state,
+                                            object=name, cycle=CYCLE))
+    assert soft.ise > 2 * hard.ise  # the speed-limited soft object scores far worse
+    # The soft cycle closes longer: the hard simulation finished first and was frozen.
+    assert soft.duration > hard.duration + 0.1
+    # A later call of the same size without objects grips the evaluator's object again.
+    nominal = run_sequential(params, start_state=evaluator.start_state, object="nominal",
+                             cycle=CYCLE)
+    for result in evaluator.run_cycles([params, params]):
+        _assert_same(result, nominal)
+
+
+def test_run_cycle_is_a_batch_of_one_at_any_thread_count(evaluator):
+    single = BatchEvaluator(object="nominal", threads=1, cycle=CYCLE)
+    assert np.array_equal(single.start_state, evaluator.start_state)
+    result = single.run_cycle(PARTICLES[1], object="soft")
+    _assert_same(result, run_sequential(PARTICLES[1], start_state=single.start_state,
+                                        object="soft", cycle=CYCLE))
+    assert single.cycles_run == 1
+    assert single.time == pytest.approx(result.duration)
+
+
+def test_a_force_limit_trip_fails_the_cycle_as_in_sequence():
+    config = ControllerConfig(supply_voltage=DEFAULT_DRIVE.supply_voltage,
+                              gear=DEFAULT_DRIVE.gear, force_limit=5.0)  # N, below the command
+    tripping = BatchEvaluator(object="hard", controller=config, cycle=CYCLE)
+    (result,) = tripping.run_cycles(PARTICLES[:1])
+    assert result.tripped and result.failed == "force limit" and result.cost == math.inf
+    _assert_same(result, run_sequential(PARTICLES[0], start_state=tripping.start_state,
+                                        object="hard", controller=config, cycle=CYCLE))
+
+
+def test_online_tuner_runs_the_swarm_through_run_cycles(monkeypatch):
+    evaluator = BatchEvaluator(object="nominal", threads=2, cycle=CYCLE)
+    sizes: list[int] = []
+    run_cycles = evaluator.run_cycles
+
+    def spy(params, **options):
+        sizes.append(len(params))
+        return run_cycles(params, **options)
+
+    monkeypatch.setattr(evaluator, "run_cycles", spy)
+    rng = np.random.default_rng(3)
+    tuner = OnlineTuner(evaluator=evaluator, rng=rng,
+                        config=TunerConfig(pso=PSOConfig(particles=4, iterations=2,
+                                                         log_space=True)))
+    reports = tuner.run(2)
+    assert sizes == [4, 1, 4]  # swarm, the re-run of the best (a batch of one), swarm
+    best = [report.best_cost for report in reports]
+    assert all(math.isfinite(cost) for cost in best)
+    assert best[1] <= best[0]
+    # Every cycle starts from the same state: the best's re-run repeats its cost exactly.
+    assert reports[1].reevaluated_cost == reports[0].best_cost and not reports[1].forgot
+    assert evaluator.cycles_run == 9
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True, "2"])
+def test_bad_thread_counts_are_refused(threads):
+    with pytest.raises(ValueError, match=r"threads .* must be an int >= 1") as caught:
+        BatchEvaluator(threads=threads)
+    assert str(caught.value).endswith(f"got {threads!r}")
+
+
+def test_bad_cycle_arguments_are_refused(evaluator):
+    with pytest.raises(ValueError, match="at least one ImpedanceParams"):
+        evaluator.run_cycles([])
+    with pytest.raises(TypeError, match="sequence of ImpedanceParams"):
+        evaluator.run_cycles(PARTICLES[0])
+    with pytest.raises(TypeError, match=r"params\[1\] must be an ImpedanceParams"):
+        evaluator.run_cycles([PARTICLES[0], (1.0, 2.0, 3.0)])
+    with pytest.raises(ValueError, match=r"one object per entry of params \(2\), got 1"):
+        evaluator.run_cycles(PARTICLES[:2], objects=["soft"])
+    with pytest.raises(ValueError, match="did you mean 'soft'"):
+        evaluator.run_cycles(PARTICLES[:1], objects=["sofft"])
+    with pytest.raises(ValueError, match="only spring objects"):
+        evaluator.run_cycles(PARTICLES[:1], objects=["sponge"])
+    with pytest.raises(TypeError, match="rng must be a numpy.random.Generator"):
+        BatchEvaluator(sensors=SensorModel.realistic())
+
+
+def test_a_python_callback_gives_a_clear_error_and_leaves_the_evaluator_usable(evaluator):
+    with Plant.make(object="nominal", motor="callback"):  # installs a Python mjcb_act_dyn
+        with pytest.raises(RuntimeError, match="Python MuJoCo callback"):
+            evaluator.run_cycles(PARTICLES[:1])
+    (result,) = evaluator.run_cycles(PARTICLES[:1])
+    assert result.failed == "" and result.reached_band
