@@ -10,10 +10,14 @@ the controller inside ``mj_step`` (``mjcb_control``) and the motor as a Python
 seeds, objects and settings), where speed decides what a user can afford:
 
 * every particle gets its own, independent copy of the plant, and every copy
-  starts from the same state, the *open state* (:func:`open_state`): the jaw
-  at rest at ``GripCycle.open_position``, as the cycle's own opening phase
-  leaves it from the model's reset state. A cycle's opening phase therefore
-  ends at its first tick, and no cycle sees what another one did;
+  starts from the same :class:`StartState` (:func:`start_state`), so no cycle
+  sees what another one did. By default that is the *open state*: the jaw at
+  rest at ``GripCycle.open_position``, where the cycle's own opening phase
+  leaves it from the model's reset state; a cycle's opening phase then ends at
+  its first tick. With ``warm_up=params`` it is the *held state*, plant and
+  controller as one full warm-up cycle with those parameters leaves them:
+  every cycle then opens from a held grip, as online (each cycle is some
+  0.3 s longer);
 * the copies are stepped together by one :class:`mujoco.batch.Batch` on a
   thread pool, with the native ``dcmotor`` backend: a Python callback makes
   every batch call raise;
@@ -30,6 +34,12 @@ Each particle's result is what :func:`run_sequential` (one ``MjData``,
 bit-identical at any thread count, whatever else shares the batch
 (tests/test_batch.py). With sensor noise the draws are shared among the
 copies, so results then agree in distribution only.
+
+**Against online mode** (nominal object, the nominal optimum, 1 s hold;
+tests do not pin these): the hold ISE is 0.0656 N²·s from the open state,
+0.0638 from the held state, 0.0636 online with the native motor and 0.0622
+online with the Python motor callback. The start state and the backend move
+the ISE by a few per cent; the sampling below by under 0.5 %.
 
 **Sampling.** After a batch call the sensors describe the state at the start
 of its last physics step (as after ``mj_step``), so both readings a tick uses
@@ -51,7 +61,8 @@ its own (``object="sponge"``), with one object for all simulations.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -74,7 +85,7 @@ from pso_mujoco.scene import SceneConfig, load_model
 from pso_mujoco.sensors import SensorModel, Sensors
 from pso_mujoco.tuner import CycleResult, ImpedanceParams
 
-__all__ = ["BatchEvaluator", "open_state", "run_sequential"]
+__all__ = ["BatchEvaluator", "StartState", "run_sequential", "start_state"]
 
 #: The state a cycle starts from and is restored to (mjSTATE_INTEGRATION: time, qpos,
 #: qvel, act, warm start, ctrl, ...): everything mj_step reads.
@@ -130,15 +141,68 @@ def _warning_counts(warning: np.ndarray) -> np.ndarray:
     return warning[..., 1].sum(axis=-1)
 
 
-# --- the open state ---------------------------------------------------------------------
-def open_state(model: mujoco.MjModel, *, cycle: GripCycle = GripCycle(),
-               controller: ControllerConfig | None = None) -> np.ndarray:
-    """The state every batch cycle starts from: the jaw at rest at the open position.
+# --- the start state --------------------------------------------------------------------
+@dataclass(frozen=True)
+class StartState:
+    """Where every cycle of a batch starts (arrays: treat as read-only)."""
 
-    From the model's reset state, the cycle's opening phase (position servo to
-    ``cycle.open_position``) runs until it ends, by the cycle's own criterion
-    (there and at rest, or ``open_timeout``). Returns the ``mjSTATE_INTEGRATION``
-    vector at that tick. ``model`` must use the native motor backend.
+    physics: np.ndarray  # the mjSTATE_INTEGRATION vector (time, qpos, qvel, act, ...)
+    controller: Mapping[str, np.ndarray] | None = None  # HybridForceController arrays
+    # (n = 1) to resume from; None: reset at the encoder angle
+
+    @property
+    def time(self) -> float:
+        """s: the simulation time the cycles start at (the state vector's first entry)."""
+        return float(self.physics[0])
+
+    def apply(self, controller: HybridForceController, angle) -> None:
+        """Put ``controller`` (any n) in this start's state; ``angle`` is the encoder (rad)."""
+        if self.controller is None:
+            controller.reset(angle)
+            return
+        for name, value in self.controller.items():
+            getattr(controller, name)[:] = value
+
+
+def _controller_arrays(controller: HybridForceController) -> dict[str, np.ndarray]:
+    return {name: value.copy() for name, value in vars(controller).items()
+            if isinstance(value, np.ndarray)}
+
+
+def _sequential_cycle(model: mujoco.MjModel, data: mujoco.MjData, runner: GripCycleRunner,
+                      layout: _Layout, *, max_ticks: int, until: Callable[[], bool],
+                      noise: Sensors | None = None,
+                      trace: list[tuple[float, float, float]] | None = None) -> bool:
+    """Tick and step one plant until ``until()`` holds after a tick; False if out of ticks.
+
+    Each tick reads the load cell and the encoder, runs the controller and the
+    cycle, writes the voltage and steps one control period.
+    """
+    for _ in range(max_ticks):
+        force, angle = data.sensordata[layout.force], data.sensordata[layout.angle]
+        if noise is not None:
+            force, angle = noise.sample(force, angle)
+        voltage = runner.tick(force, angle)
+        if trace is not None:
+            trace.append((float(np.ravel(force)[0]), float(np.ravel(angle)[0]),
+                          float(voltage[0])))
+        if until():
+            return True
+        data.ctrl[layout.motor] = voltage[0]
+        mujoco.mj_step(model, data, nstep=layout.ratio)
+    return False
+
+
+def start_state(model: mujoco.MjModel, *, cycle: GripCycle = GripCycle(),
+                controller: ControllerConfig | None = None,
+                warm_up: ImpedanceParams | None = None) -> StartState:
+    """The state every batch cycle starts from, computed on one plant from the reset state.
+
+    Without ``warm_up``: the *open state*, where the cycle's opening phase (the
+    position servo to ``cycle.open_position``) ends by its own criterion (there
+    and at rest, or ``open_timeout``); the controller is reset there. With
+    ``warm_up``: the *held state*, plant and controller at the end of one full
+    cycle with those parameters. ``model`` must use the native motor backend.
     """
     config = controller or _default_controller(DEFAULT_DRIVE)
     layout = _Layout(model, config)
@@ -147,70 +211,68 @@ def open_state(model: mujoco.MjModel, *, cycle: GripCycle = GripCycle(),
     control = HybridForceController(config=config, n=1)
     runner = GripCycleRunner(cycle=cycle, controller=control)
     control.reset(data.sensordata[layout.angle])
+    if warm_up is not None:
+        control.set_impedance(warm_up.m, warm_up.b, warm_up.k)
     runner.start()
-    for _ in range(_max_ticks(cycle, config)):
-        voltage = runner.tick(data.sensordata[layout.force], data.sensordata[layout.angle])
-        if runner.phase[0] != _OPENING:
-            break
-        data.ctrl[layout.motor] = voltage[0]
-        mujoco.mj_step(model, data, nstep=layout.ratio)
-    state = np.empty(mujoco.mj_stateSize(model, STATE))
-    mujoco.mj_getState(model, data, state, STATE)
-    return state
+    until = ((lambda: bool(runner.done[0])) if warm_up is not None
+             else (lambda: runner.phase[0] != _OPENING))
+    _sequential_cycle(model, data, runner, layout, max_ticks=_max_ticks(cycle, config),
+                      until=until)
+    if warm_up is not None and (control.tripped[0] or not runner.metrics().reached_band[0]):
+        raise ValueError(
+            f"warm_up {warm_up!r} does not give a held grip (its cycle tripped or never "
+            "reached the error band): choose parameters that grip well"
+        )
+    physics = np.empty(mujoco.mj_stateSize(model, STATE))
+    mujoco.mj_getState(model, data, physics, STATE)
+    return StartState(physics=physics,
+                      controller=None if warm_up is None else _controller_arrays(control))
 
 
 # --- the sequential reference ------------------------------------------------------------
-def run_sequential(params: ImpedanceParams, *, start_state: np.ndarray,
+def run_sequential(params: ImpedanceParams, *, start: StartState,
                    object: str | ObjectParams = "nominal",
                    controller: ControllerConfig | None = None, cycle: GripCycle = GripCycle(),
                    sensors: SensorModel = SensorModel(), rng: np.random.Generator | None = None,
                    motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
                    sim: SimParams = DEFAULT_SIM,
-                   voltages: list[float] | None = None) -> CycleResult:
+                   trace: list[tuple[float, float, float]] | None = None) -> CycleResult:
     """One grip cycle on its own plant: the reference :class:`BatchEvaluator` must equal.
 
     Plain and separate from the batch path on purpose: a freshly compiled
-    native-backend model of ``object``, one ``MjData`` set to ``start_state``,
+    native-backend model of ``object``, one ``MjData`` set to ``start``,
     ``mj_step``, and the vectorised controller with ``n = 1`` stepped between
     control periods (not ``mjcb_control``). The cycle runs until it is done.
-    ``voltages``, if given, receives every tick's voltage (V).
+    ``trace``, if given, receives every tick's (force N, angle rad, voltage V).
     """
     model = load_model(SceneConfig.make(object=object, motor="native",
                                         motor_params=motor_params, drive=drive, sim=sim))
     config = controller or _default_controller(drive)
     layout = _Layout(model, config)
     data = mujoco.MjData(model)
-    mujoco.mj_setState(model, data, np.asarray(start_state, dtype=float), STATE)
+    mujoco.mj_setState(model, data, np.asarray(start.physics, dtype=float), STATE)
     mujoco.mj_forward(model, data)
     control = HybridForceController(config=config, n=1)
-    control.set_impedance(params.m, params.b, params.k)
     runner = GripCycleRunner(cycle=cycle, controller=control)
     noise = None if sensors.is_ideal else Sensors(model=sensors, period=config.control_period,
                                                   n=1, rng=rng)
-    control.reset(data.sensordata[layout.angle])
+    start.apply(control, data.sensordata[layout.angle])
+    control.set_impedance(params.m, params.b, params.k)
     runner.start()
-    start, warnings_before = float(data.time), _warning_counts(_warning_array(data))
-    finished = False
-    for _ in range(_max_ticks(cycle, config)):
-        force, angle = data.sensordata[layout.force], data.sensordata[layout.angle]
-        if noise is not None:
-            force, angle = noise.sample(force, angle)
-        voltage = runner.tick(force, angle)
-        if voltages is not None:
-            voltages.append(float(voltage[0]))
-        if runner.done[0]:
-            finished = True
-            break
-        data.ctrl[layout.motor] = voltage[0]
-        mujoco.mj_step(model, data, nstep=layout.ratio)
+    warnings_before = _warning_counts(_warning_array(data))
+    finished = _sequential_cycle(model, data, runner, layout,
+                                 max_ticks=_max_ticks(cycle, config),
+                                 until=lambda: bool(runner.done[0]), noise=noise,
+                                 trace=trace)
     state = np.empty(mujoco.mj_stateSize(model, STATE))
     mujoco.mj_getState(model, data, state, STATE)
     metrics = runner.metrics()
     failed = _failure(finished=finished, error="", finite=bool(np.all(np.isfinite(state))),
                       warned=_warning_counts(_warning_array(data)) > warnings_before,
                       tripped=bool(metrics.tripped[0]))
-    return CycleResult.from_metrics(metrics, params=params, failed=failed, start_time=start,
-                                    duration=float(data.time) - start)
+    return CycleResult.from_metrics(metrics, params=params, failed=failed,
+                                    start_time=start.time,
+                                    duration=float(data.time) - start.time)
 
 
 def _warning_array(data: mujoco.MjData) -> np.ndarray:
@@ -277,14 +339,16 @@ class BatchEvaluator:
         reports = tuner.run(12)
 
     ``threads`` is the batch's thread pool, the caller's thread included.
-    ``rng`` is needed only when ``sensors`` adds noise.
+    ``warm_up`` chooses the start (:func:`start_state`): None, the open state;
+    parameters, the held state after one cycle with them. ``rng`` is needed
+    only when ``sensors`` adds noise. :attr:`start` is the start state.
     """
 
     def __init__(self, *, object: str | ObjectParams = "nominal", threads: int = 1,
                  controller: ControllerConfig | None = None, cycle: GripCycle = GripCycle(),
                  sensors: SensorModel = SensorModel(), rng: np.random.Generator | None = None,
-                 motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
-                 sim: SimParams = DEFAULT_SIM) -> None:
+                 warm_up: ImpedanceParams | None = None, motor_params: MotorParams = TABLE_I,
+                 drive: DriveParams = DEFAULT_DRIVE, sim: SimParams = DEFAULT_SIM) -> None:
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(
                 f"threads (the batch's thread pool, caller included) must be an int >= 1, "
@@ -305,7 +369,8 @@ class BatchEvaluator:
         self._layout = _Layout(self.model, self.config)
         self._spring = (self.model.joint(NAMES.object_spring).id
                         if self.scene.object.kind == "spring" else -1)
-        self._start = open_state(self.model, cycle=cycle, controller=self.config)
+        self.start = start_state(self.model, cycle=cycle, controller=self.config,
+                                 warm_up=warm_up)
         self._max_ticks = _max_ticks(cycle, self.config)
         self._lanes: dict[int, _Lanes] = {}
         self.cycles_run = 0
@@ -327,11 +392,6 @@ class BatchEvaluator:
     def time(self) -> float:
         """Simulated seconds of all cycles run so far, summed over the simulations."""
         return self._sim_time
-
-    @property
-    def start_state(self) -> np.ndarray:
-        """A copy of the open state every cycle starts from (mjSTATE_INTEGRATION)."""
-        return self._start.copy()
 
     def run_cycle(self, params: ImpedanceParams, *,
                   object: str | ObjectParams | None = None) -> CycleResult:
@@ -412,7 +472,7 @@ class BatchEvaluator:
     def _begin(self, lanes: _Lanes, params: list[ImpedanceParams]) -> Sensors | None:
         """Every simulation to the open state, the controller reset, the cycle started."""
         batch, controller = lanes.batch, lanes.controller
-        batch.state[:] = self._start
+        batch.state[:] = self.start.physics
         try:
             batch.forward()
         except ValueError as err:
@@ -424,8 +484,8 @@ class BatchEvaluator:
                 "first"
             ) from err
         values = np.array([p.as_tuple() for p in params])
+        self.start.apply(controller, lanes.angle)
         controller.set_impedance(values[:, 0], values[:, 1], values[:, 2])
-        controller.reset(lanes.angle)
         lanes.runner.start()
         for flags in (lanes.finished, lanes.captured, lanes.errored):
             flags[:] = False
@@ -437,7 +497,7 @@ class BatchEvaluator:
     def _run(self, lanes: _Lanes, params: list[ImpedanceParams]) -> list[CycleResult]:
         noise = self._begin(lanes, params)
         batch = lanes.batch
-        start = float(self._start[0])  # s: mjSTATE_INTEGRATION begins with time
+        start = self.start.time
         warnings_before = _warning_counts(batch.warning)
         errors: dict[int, str] = {}
         # Locals for the loop: no attribute chains, no allocation per tick.

@@ -19,9 +19,14 @@ rating]) of the paper's hybrid controller, which runs inside the physics step
 
 **Stepping.** The environment steps with ``legacy_step=False``: one agent step
 is ``mj_step(model, data, n)``, exactly what :meth:`Plant.step` does, so an
-episode reproduces a Plant run step for step. After a step the load cell and
-encoder readings describe the start of the last physics step (0.5 ms ago), as
-the in-step controller samples them; ``qpos``/``qvel``/``act`` are current.
+episode reproduces a Plant run step for step. (dm_control's default legacy step
+ends each step with ``mj_step1``, which calls ``mjcb_control``: the controller
+would tick before the agent's next command is set.) After a step the load cell
+and encoder readings describe the start of the last physics step (0.5 ms ago),
+as the in-step controller samples them; ``qpos``/``qvel``/``act`` are current.
+In force mode an agent step is a whole number of controller periods, so every
+step and every episode starts on a controller tick (stepping ``env.physics``
+directly by other counts shifts that phase).
 
 **Callbacks.** The motor's ``mjcb_act_dyn`` (callback backend) and, in force
 mode, the controller's ``mjcb_control`` are installed when :func:`load` returns
@@ -256,9 +261,11 @@ class GripTask(base.Task):
         super().initialize_episode(physics)
 
     def before_step(self, action, physics: GripperPhysics) -> None:
-        value = float(np.asarray(action, dtype=float).reshape(-1)[0])
-        if not math.isfinite(value):
-            raise ValueError(f"action ({self._spec.name}) must be finite, got {action!r}")
+        values = np.asarray(action, dtype=float).reshape(-1)
+        if values.size != 1 or not math.isfinite(values[0]):
+            raise ValueError(f"action ({self._spec.name}) must be one finite number, "
+                             f"got {action!r}")
+        value = float(values[0])
         if self._runner is None:
             physics.plant.voltage = value  # MuJoCo clamps it to the ctrlrange, ±supply
         else:
@@ -332,23 +339,20 @@ class GripperEnvironment(control.Environment):
 
 def impedance_from_summary(*, path: str | os.PathLike) -> ImpedanceParams:
     """The impedance ``best: {m, b, k}`` of a tuning summary JSON file."""
+    name = os.fspath(path)
     try:
         with open(path, encoding="utf-8") as handle:
             summary = json.load(handle)
     except json.JSONDecodeError as error:
-        raise ValueError(f"impedance summary {os.fspath(path)!r} is not valid JSON: "
-                         f"{error}") from None
+        raise ValueError(f"impedance summary {name!r} is not valid JSON: {error}") from None
     best = summary.get("best") if isinstance(summary, dict) else None
-    if not (isinstance(best, dict) and all(key in best for key in ("m", "b", "k"))):
-        found = sorted(summary) if isinstance(summary, dict) else type(summary).__name__
-        raise ValueError(f"impedance summary {os.fspath(path)!r} needs a field "
-                         f"'best': {{'m': ..., 'b': ..., 'k': ...}}; found {found!r}"
-                         + (f" with best={best!r}" if isinstance(summary, dict)
-                            and "best" in summary else ""))
+    if not (isinstance(best, dict) and {"m", "b", "k"} <= best.keys()):
+        raise ValueError(f"impedance summary {name!r} needs a field 'best': "
+                         f"{{'m': ..., 'b': ..., 'k': ...}}, got best={best!r}")
     try:
         return ImpedanceParams(m=float(best["m"]), b=float(best["b"]), k=float(best["k"]))
     except (TypeError, ValueError) as error:
-        raise ValueError(f"impedance summary {os.fspath(path)!r}: {error}") from None
+        raise ValueError(f"impedance summary {name!r}: {error}") from None
 
 
 def load(*, object: str | ObjectParams = "nominal", action: str = "voltage",
@@ -377,20 +381,17 @@ def load(*, object: str | ObjectParams = "nominal", action: str = "voltage",
       task: target, reward and initial-state settings; None: ``GripTaskConfig()``.
       flat_observation: dm_control's option: one concatenated observation array.
     """
-    if action not in ACTIONS:
-        raise ValueError(_unknown_name_message("action", action, ACTIONS))
-    if action == "voltage" and impedance is not None:
-        raise ValueError(f"impedance={impedance!r} applies to action='force' only "
-                         "(the voltage action drives the motor directly)")
+    _check_arguments(action=action, impedance=impedance, controller=controller,
+                     time_limit=time_limit, task=task)
     random_state = _random_state(random)
     task_config = GripTaskConfig() if task is None else task
-    if not isinstance(task_config, GripTaskConfig):
-        raise TypeError(f"task must be a GripTaskConfig or None, got {type(task).__name__}")
-    if not (isinstance(time_limit, (int, float)) and time_limit > 0):  # inf allowed, nan not
-        raise ValueError(f"time_limit must be > 0 (s) or math.inf, got {time_limit!r}")
     plant = Plant.make(object=object, motor=motor)
+    if task_config.initial_travel[1] > plant.jaw_range[1]:
+        raise ValueError(f"GripTaskConfig.initial_travel {task_config.initial_travel!r} (m) "
+                         f"must lie within the carriage's travel {plant.jaw_range!r}")
     drive = plant.config.drive
-    config = controller or ControllerConfig(supply_voltage=drive.supply_voltage, gear=drive.gear)
+    config = controller if controller is not None else ControllerConfig(
+        supply_voltage=drive.supply_voltage, gear=drive.gear)
     n_sub_steps = _sub_steps(control_timestep, plant.timestep,
                              config.control_period if action == "force" else None,
                              default=config.control_period)
@@ -411,6 +412,20 @@ def load(*, object: str | ObjectParams = "nominal", action: str = "voltage",
     except BaseException:
         resources.close()
         raise
+
+
+def _check_arguments(*, action: str, impedance, controller, time_limit, task) -> None:
+    if action not in ACTIONS:
+        raise ValueError(_unknown_name_message("action", action, ACTIONS))
+    if action == "voltage":
+        for name, value in (("impedance", impedance), ("controller", controller)):
+            if value is not None:
+                raise ValueError(f"{name}={value!r} applies to action='force' only "
+                                 "(the voltage action drives the motor directly)")
+    if task is not None and not isinstance(task, GripTaskConfig):
+        raise TypeError(f"task must be a GripTaskConfig or None, got {type(task).__name__}")
+    if not (isinstance(time_limit, (int, float)) and time_limit > 0):  # inf allowed, nan not
+        raise ValueError(f"time_limit must be > 0 (s) or math.inf, got {time_limit!r}")
 
 
 def _random_state(random) -> np.random.RandomState:

@@ -35,21 +35,27 @@ the MuJoCo plant (whose sensors hold the previous physics step): with the defaul
 0.5 ms step that is the MuJoCo plant's delay; with ``timestep`` equal to the
 control period it is one control tick.
 
-**Controller form.** The plant keeps the pure integrator V → θ, so the direct
-form of eq. (2) on the force error, ``u = m ë + b ė + k e`` (V), already gives
-zero steady-state error: this is the paper's reading and our default here
-(:data:`DEFAULT_FORM`; docs/reproduction.md measures both forms). The indirect
-form (admittance + position servo) works too; it leaves e = k x_r, which the
-swarm drives to k → 0.01. The controller's ``gear`` is 1 (the angle *is* the
-position: x_r in rad, k in N/rad), its servo gains are placed for this plant
-(:func:`paper_controller_config`).
+**Controller form.** Both forms of :mod:`pso_mujoco.control` run here; the
+default (:data:`DEFAULT_FORM`) is the indirect one, as on the MuJoCo plant. The
+plant keeps the pure integrator V → θ, so the direct form of eq. (2) on the force
+error, ``u = m ë + b ė + k e`` (V), already gives zero steady-state error; the
+indirect form (admittance + position servo, the paper's Sec. I: force loop outside,
+position loop inside) leaves e = k x_r, which the swarm drives to k → 0.01
+(a residual k/(k + K1) of 1e-5). Measured (docs/reproduction.md): the indirect
+form learns one optimum on every seed and re-tunes it after the change (b ∝ K1);
+the direct form's landscape splits between a relay at the k = 1000 V/N bound
+(bang-bang inside the band: lower ISE, nothing to adapt) and a plateau of
+saturated linear settings. The controller's ``gear`` is 1 (the angle *is* the
+position: x_r in rad, k in N/rad), and its servo gains are placed for this
+plant (:func:`paper_controller_config`).
 
 **Supply voltage.** The paper gives no V. At the MuJoCo plant's 24 V this plant's
 force rises 4.8 N per millisecond at K1 = 1000 (K1·Km·V/(B R + Kb)): it jumps the
 4 N error band within a control tick and the bang-bang overshoots far past it
-whatever (m, b, k) are, so there is little for the swarm to learn (docs/reproduction.md). We use
-:data:`PAPER_SUPPLY_VOLTAGE` = 3 V, the largest whole volt at which a full reverse
-applied at band entry brakes the rotor inside the band (:func:`reversal_peak_force`).
+whatever (m, b, k) are, so there is little for the swarm to learn
+(docs/reproduction.md). We use :data:`PAPER_SUPPLY_VOLTAGE` = 3 V, the largest
+whole volt at which a full reverse applied at band entry brakes the rotor inside
+the band (:func:`reversal_peak_force`).
 The gap before the object (:data:`OPEN_GAP`) is crossed at that voltage in the
 MuJoCo plant's gap time.
 """
@@ -117,7 +123,7 @@ _GAP_TIME = GripCycle().open_position / DEFAULT_DRIVE.jaw_speed(TABLE_I)
 #: The grip cycle on this plant: the encoder's zero is the open position (gear 1: rad, rad/s).
 PAPER_CYCLE = GripCycle(open_position=0.0)
 #: The controller form used on this plant unless told otherwise (module docstring).
-DEFAULT_FORM = "direct"
+DEFAULT_FORM = "indirect"
 
 
 def paper_equivalent_motor(motor: MotorParams = TABLE_I) -> MotorParams:

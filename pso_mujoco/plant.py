@@ -19,7 +19,7 @@ from pso_mujoco import motor as motor_module
 from pso_mujoco.params import ObjectParams, object_params
 from pso_mujoco.scene import GRIPPER, OBJECT, SceneConfig, load_model
 
-__all__ = ["Plant", "PlantNames", "contact_force_reference"]
+__all__ = ["Plant", "PlantNames", "contact_force_reference", "screw_quaternion"]
 
 
 @dataclass(frozen=True)
@@ -207,10 +207,15 @@ class Plant:
     # --- visuals ------------------------------------------------------------------------
     def sync_screw(self) -> None:
         """Turn the drawn lead screw to the rotor angle (call before rendering)."""
-        angle = self.rotor_angle
-        # Closing travel is along -x; a right-hand thread turns about -x as it advances.
-        self.data.mocap_quat[self._screw_mocap] = (
-            math.cos(angle / 2), -math.sin(angle / 2), 0.0, 0.0)
+        self.data.mocap_quat[self._screw_mocap] = screw_quaternion(self.rotor_angle)
+
+
+def screw_quaternion(angle: float) -> tuple[float, float, float, float]:
+    """Orientation of the drawn screw at rotor angle ``angle`` (rad).
+
+    Closing travel is along −x; a right-hand thread turns about −x as it advances.
+    """
+    return (math.cos(angle / 2), -math.sin(angle / 2), 0.0, 0.0)
 
 
 def contact_force_reference(model: mujoco.MjModel, data: mujoco.MjData, geom: str) -> float:

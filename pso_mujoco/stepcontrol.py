@@ -17,6 +17,7 @@ is the per-step hot path, so it touches only floats and preallocated views.
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
 from typing import Protocol
 
 import mujoco
@@ -139,7 +140,7 @@ class InStepEvaluator:
 
     def __init__(self, *, plant: Plant, rng: np.random.Generator | None = None,
                  controller: ControllerConfig | None = None, cycle: GripCycle = GripCycle(),
-                 sensors: SensorModel = SensorModel()) -> None:
+                 sensors: SensorModel = SensorModel(), check_every: float = 0.01) -> None:
         self.plant = plant
         self.cycle = cycle
         drive = plant.config.drive
@@ -148,7 +149,8 @@ class InStepEvaluator:
         self.controller = ScalarHybridForceController(config=config)
         self.runner = ScalarGripCycleRunner(cycle=cycle, controller=self.controller)
         self.control = InStepControl(plant, runner=self.runner, sensors=sensors, rng=rng)
-        self._chunk = max(1, int(round(0.01 / plant.timestep)))  # check every 10 ms
+        # Steps between checks for the end of the cycle (and calls of ``observe``).
+        self._chunk = max(1, int(round(check_every / plant.timestep)))
         self._max_cycle_time = cycle.open_timeout + cycle.close_timeout + cycle.hold_time + 1.0
         self.cycles_run = 0
 
@@ -164,8 +166,13 @@ class InStepEvaluator:
     def time(self) -> float:
         return self.plant.time
 
-    def run_cycle(self, params: ImpedanceParams) -> CycleResult:
-        """One grip cycle with ``params`` on the running plant."""
+    def run_cycle(self, params: ImpedanceParams, *,
+                  observe: Callable[[], None] | None = None) -> CycleResult:
+        """One grip cycle with ``params`` on the running plant.
+
+        ``observe()`` is called every ``check_every`` seconds of simulation (to take
+        video frames, for instance).
+        """
         if self.control._stack is None:
             raise RuntimeError("run_cycle() outside 'with InStepEvaluator(...)'")
         plant, runner = self.plant, self.runner
@@ -177,6 +184,8 @@ class InStepEvaluator:
         failed = ""
         while not runner.done:
             plant.step(self._chunk)
+            if observe is not None:
+                observe()
             if plant.time - start > self._max_cycle_time:
                 failed = "cycle did not finish"
                 break

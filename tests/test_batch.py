@@ -49,7 +49,7 @@ def test_batch_equals_sequential_per_particle(evaluator):
     results = evaluator.run_cycles(PARTICLES)
     assert len(results) == len(PARTICLES)
     for params, result in zip(PARTICLES, results, strict=True):
-        reference = run_sequential(params, start_state=evaluator.start_state, object="nominal",
+        reference = run_sequential(params, start=evaluator.start, object="nominal",
                                    cycle=CYCLE)
         assert reference.failed == "" and reference.reached_band
         _assert_same(result, reference)
@@ -63,13 +63,13 @@ def test_per_simulation_objects_match_their_own_models(evaluator):
     for name, result in (("soft", soft), ("hard", hard)):
         # The reference compiles that object's own model: the per-simulation fields
         # written into the nominal batch must give exactly its physics.
-        _assert_same(result, run_sequential(params, start_state=evaluator.start_state,
+        _assert_same(result, run_sequential(params, start=evaluator.start,
                                             object=name, cycle=CYCLE))
     assert soft.ise > 2 * hard.ise  # the speed-limited soft object scores far worse
     # The soft cycle closes longer: the hard simulation finished first and was frozen.
     assert soft.duration > hard.duration + 0.1
     # A later call of the same size without objects grips the evaluator's object again.
-    nominal = run_sequential(params, start_state=evaluator.start_state, object="nominal",
+    nominal = run_sequential(params, start=evaluator.start, object="nominal",
                              cycle=CYCLE)
     for result in evaluator.run_cycles([params, params]):
         _assert_same(result, nominal)
@@ -77,12 +77,24 @@ def test_per_simulation_objects_match_their_own_models(evaluator):
 
 def test_run_cycle_is_a_batch_of_one_at_any_thread_count(evaluator):
     single = BatchEvaluator(object="nominal", threads=1, cycle=CYCLE)
-    assert np.array_equal(single.start_state, evaluator.start_state)
+    assert np.array_equal(single.start.physics, evaluator.start.physics)
     result = single.run_cycle(PARTICLES[1], object="soft")
-    _assert_same(result, run_sequential(PARTICLES[1], start_state=single.start_state,
+    _assert_same(result, run_sequential(PARTICLES[1], start=single.start,
                                         object="soft", cycle=CYCLE))
     assert single.cycles_run == 1
     assert single.time == pytest.approx(result.duration)
+
+
+def test_a_held_start_resumes_plant_and_controller_as_in_sequence(evaluator):
+    held = BatchEvaluator(object="nominal", threads=2, cycle=CYCLE, warm_up=PARTICLES[0])
+    assert held.start.controller is not None and held.start.time > evaluator.start.time
+    results = held.run_cycles(PARTICLES[:2])
+    for params, result in zip(PARTICLES[:2], results, strict=True):
+        _assert_same(result, run_sequential(params, start=held.start, object="nominal",
+                                            cycle=CYCLE))
+    # Every cycle opens from the held grip first: longer than from the open state.
+    (from_open,) = evaluator.run_cycles(PARTICLES[:1])
+    assert results[0].duration > from_open.duration + 0.1
 
 
 def test_a_force_limit_trip_fails_the_cycle_as_in_sequence():
@@ -91,7 +103,7 @@ def test_a_force_limit_trip_fails_the_cycle_as_in_sequence():
     tripping = BatchEvaluator(object="hard", controller=config, cycle=CYCLE)
     (result,) = tripping.run_cycles(PARTICLES[:1])
     assert result.tripped and result.failed == "force limit" and result.cost == math.inf
-    _assert_same(result, run_sequential(PARTICLES[0], start_state=tripping.start_state,
+    _assert_same(result, run_sequential(PARTICLES[0], start=tripping.start,
                                         object="hard", controller=config, cycle=CYCLE))
 
 

@@ -407,8 +407,12 @@ def test_bad_arguments_are_refused_at_the_boundary():
         load(action="forc", random=0)
     with pytest.raises(ValueError, match="did you mean 'nominal'"):
         load(object="nomnal", random=0)
-    with pytest.raises(ValueError, match="action='force' only"):
+    with pytest.raises(ValueError, match="impedance=.*action='force' only"):
         load(action="voltage", impedance=DEFAULT_IMPEDANCE, random=0)
+    with pytest.raises(ValueError, match="controller=.*action='force' only"):
+        load(action="voltage", controller=ControllerConfig(), random=0)
+    with pytest.raises(ValueError, match="carriage's travel"):
+        load(random=0, task=GripTaskConfig(initial_travel=(0.0, 0.5)))
     with pytest.raises(TypeError, match="random"):
         load(random="seed")
     with pytest.raises(TypeError, match="random"):
@@ -420,3 +424,11 @@ def test_bad_arguments_are_refused_at_the_boundary():
     with pytest.raises(ValueError, match="initial_travel"):
         GripTaskConfig(initial_travel=(0.003, 0.001))
     assert _no_callbacks()
+
+
+def test_an_action_must_be_one_finite_number():
+    with load(object="nominal", random=0) as env:
+        env.reset()
+        for bad in (np.array([np.nan]), np.array([1.0, 2.0])):
+            with pytest.raises(ValueError, match="one finite number"):
+                env.step(bad)

@@ -1,0 +1,387 @@
+"""Benchmark every simulation path against the physics limit, on this machine.
+
+One run measures:
+
+* physics µs per step, both motor backends (plain ``mj_step`` loop, spring scene);
+* the realtime factor of online mode (controller inside the step);
+* the aggregate realtime factor of batch mode at 1 and 2 threads;
+* the open-loop ``mujoco.rollout`` limit on the same scene, in µs per simulation-step;
+* wall seconds of a tuning of the paper's size (24 particles × 12 iterations),
+  online and batch;
+* peak memory;
+
+and writes them as JSON and as a markdown table with the targets (PASS/MISS)::
+
+    python scripts/bench.py                  # writes docs/performance.json and .md
+    python scripts/bench.py --quick          # smoke run: prints the table, writes nothing
+    python scripts/bench.py --out /tmp/b.json  # also writes /tmp/b.md
+
+Speed targets live here, not in the tests (developers' guide).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import resource
+import sys
+import time
+import tracemalloc
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from pso_mujoco.batch import BatchEvaluator, run_sequential
+from pso_mujoco.control import HybridForceController
+from pso_mujoco.cycle import GripCycleRunner
+from pso_mujoco.params import DEFAULT_DRIVE
+from pso_mujoco.plant import Plant
+from pso_mujoco.pso import PSOConfig
+from pso_mujoco.stepcontrol import InStepEvaluator
+from pso_mujoco.tuner import ImpedanceParams, OnlineTuner, TunerConfig
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_OUT = ROOT / "docs" / "performance.json"
+OBJECT = "nominal"
+#: The nominal optimum (README): a representative, well-behaved grip.
+OPTIMUM = ImpedanceParams(m=0.01, b=14.0, k=2.5)
+#: Open-loop profile of the physics loop: half the supply, closing into the object.
+PHYSICS_VOLTAGE = 0.5 * DEFAULT_DRIVE.supply_voltage  # V
+
+TARGET_ONLINE_RTF = 20.0  # × real time, one core
+TARGET_BATCH_OVER_ROLLOUT = 2.0  # batch µs/sim-step ÷ rollout µs/sim-step
+TARGET_TUNING_WALL = 10.0  # s, paper-size tuning in batch mode on 2 cores
+
+
+@dataclass(frozen=True)
+class Size:
+    """How much each measurement runs (full run or --quick)."""
+
+    repeats: int  # best-of for the short timings
+    physics_steps: int  # steps of the plain mj_step loop
+    online_cycles: int  # grip cycles of the online realtime factor
+    particles: int  # swarm size of batch, rollout and tuning
+    iterations: int  # tuning iterations
+
+
+FULL = Size(repeats=3, physics_steps=4000, online_cycles=6, particles=24, iterations=12)
+QUICK = Size(repeats=1, physics_steps=500, online_cycles=1, particles=4, iterations=2)
+
+
+def best_of(repeats: int, run: Callable[[], object]) -> float:
+    """Shortest wall time (s) of ``repeats`` calls of ``run``."""
+    walls = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run()
+        walls.append(time.perf_counter() - start)
+    return min(walls)
+
+
+def swarm(n: int, seed: int = 0) -> list[ImpedanceParams]:
+    """``n`` particles drawn log-uniformly in the paper's box, as a first PSO iteration."""
+    config = TunerConfig()
+    rng = np.random.default_rng(seed)
+    low, high = np.log10(config.lower), np.log10(config.upper)
+    return [ImpedanceParams.from_array(10.0 ** rng.uniform(low, high, 3)) for _ in range(n)]
+
+
+# --- the measurements --------------------------------------------------------------------
+def physics(size: Size) -> dict:
+    """µs per mj_step for each motor backend, constant voltage from the reset state."""
+    out = {}
+    for backend in ("callback", "native"):
+        with Plant.make(object=OBJECT, motor=backend) as plant:
+            def run(plant=plant) -> None:
+                plant.reset()
+                plant.voltage = PHYSICS_VOLTAGE
+                plant.step(size.physics_steps)
+            wall = best_of(size.repeats, run)
+        out[backend] = {"us_per_step": wall / size.physics_steps * 1e6,
+                        "steps": size.physics_steps}
+    return out
+
+
+def online(size: Size) -> dict:
+    """Realtime factor of grip cycles with the controller in the step (one core)."""
+    with Plant.make(object=OBJECT) as plant, InStepEvaluator(plant=plant) as evaluator:
+        evaluator.run_cycle(OPTIMUM)  # the first cycle starts from reset: not typical
+        start_sim, start = plant.time, time.perf_counter()
+        results = [evaluator.run_cycle(OPTIMUM) for _ in range(size.online_cycles)]
+        wall = time.perf_counter() - start
+        sim = plant.time - start_sim
+    return {"realtime_factor": sim / wall, "sim_s": sim, "wall_s": wall,
+            "cycles": size.online_cycles, "ise_optimum": results[-1].ise}
+
+
+def batch(size: Size) -> dict:
+    """Aggregate realtime factor and µs per simulation-step of batch mode, 1 and 2 threads."""
+    params = swarm(size.particles)
+    out = {}
+    for threads in (1, 2):
+        evaluator = BatchEvaluator(object=OBJECT, threads=threads)
+        evaluator.run_cycles(params)  # builds the batch
+        results = []
+        wall = best_of(size.repeats, lambda ev=evaluator: results.append(ev.run_cycles(params)))
+        last = results[-1]
+        sim = sum(result.duration for result in last)
+        steps = sim / evaluator.model.opt.timestep
+        ticks = max(result.duration for result in last) / evaluator.config.control_period
+        out[str(threads)] = {"realtime_factor": sim / wall, "us_per_sim_step": wall / steps * 1e6,
+                             "us_per_tick": wall / ticks * 1e6, "wall_s": wall, "sim_s": sim}
+    evaluator = BatchEvaluator(object=OBJECT)
+    out["ise_optimum"] = evaluator.run_cycle(OPTIMUM).ise
+    out["particles"] = size.particles
+    return out
+
+
+def python_tick(size: Size) -> dict:
+    """µs of one vectorised controller + cycle tick (no physics): batch mode's Python cost."""
+    evaluator = BatchEvaluator(object=OBJECT)
+    ticks = 2000 if size is FULL else 200
+    out = {}
+    for n in (1, size.particles):
+        controller = HybridForceController(config=evaluator.config, n=n)
+        runner = GripCycleRunner(cycle=evaluator.cycle, controller=controller)
+        force, angle = np.full(n, 9.0), np.full(n, 0.1)  # N, rad: inside the band
+        controller.reset(angle)
+        runner.start()
+
+        def run(runner=runner, force=force, angle=angle) -> None:
+            for _ in range(ticks):
+                runner.tick(force, angle)
+        out[str(n)] = best_of(size.repeats, run) / ticks * 1e6
+    return {"us_per_tick": out}
+
+
+def rollout_limit(size: Size) -> dict:
+    """µs per simulation-step of open-loop mujoco.rollout on the batch's own trajectory."""
+    evaluator = BatchEvaluator(object=OBJECT)
+    model = evaluator.model
+    voltages: list[float] = []
+    run_sequential(OPTIMUM, start=evaluator.start, object=OBJECT,
+                   voltages=voltages)
+    ratio = int(round(evaluator.config.control_period / model.opt.timestep))
+    control = np.repeat(np.asarray(voltages), ratio)[None, :, None]  # (1, nstep, nu) V
+    nstep = control.shape[1]
+    data = mujoco.MjData(model)
+    mujoco.mj_setState(model, data, evaluator.start.physics, mujoco.mjtState.mjSTATE_INTEGRATION)
+    mujoco.mj_forward(model, data)
+    initial = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(model, data, initial, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    initial = np.tile(initial, (size.particles, 1))
+    control = np.tile(control, (size.particles, 1, 1))
+    out = {}
+    for threads in (1, 2):
+        datas = [mujoco.MjData(model) for _ in range(threads)]
+        with rollout.Rollout(nthread=threads if threads > 1 else 0) as pool:
+            wall = best_of(size.repeats,
+                           lambda p=pool, d=datas: p.rollout(model, d, initial, control))
+        out[str(threads)] = {"us_per_sim_step": wall / (size.particles * nstep) * 1e6,
+                             "wall_s": wall}
+    out["steps_per_sim"] = nstep
+    return out
+
+
+def tuning(size: Size) -> dict:
+    """Wall seconds of a paper-size tuning (particles × iterations), online and batch."""
+    pso = PSOConfig(particles=size.particles, iterations=size.iterations, log_space=True)
+    out = {"particles": size.particles, "iterations": size.iterations}
+
+    def tune(evaluator, config: TunerConfig) -> dict:
+        tuner = OnlineTuner(evaluator=evaluator, rng=np.random.default_rng(0), config=config)
+        start = time.perf_counter()
+        reports = tuner.run(size.iterations)
+        return {"wall_s": time.perf_counter() - start, "best_ise": reports[-1].best_cost,
+                "best": list(tuner.best.as_tuple())}
+
+    with Plant.make(object=OBJECT) as plant, InStepEvaluator(plant=plant) as evaluator:
+        out["online"] = tune(evaluator, TunerConfig(pso=pso))
+    for name, reevaluate in (("batch", True), ("batch_no_reevaluation", False)):
+        with BatchEvaluator(object=OBJECT, threads=2) as evaluator:
+            out[name] = tune(evaluator, TunerConfig(pso=pso, reevaluate_best=reevaluate))
+    return out
+
+
+def memory(size: Size) -> dict:
+    """Peak resident memory of this run, and traced Python peak of one batch call."""
+    evaluator = BatchEvaluator(object=OBJECT, threads=2)
+    params = swarm(size.particles)
+    evaluator.run_cycles(params)
+    tracemalloc.start()
+    evaluator.run_cycles(params)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    return {"max_rss_mib": rss / 1024, "batch_call_traced_peak_mib": peak / 2**20}
+
+
+# --- machine, targets, report ------------------------------------------------------------
+def machine() -> dict:
+    model = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": model, "logical_cpus": os.cpu_count(),
+            "usable_cpus": len(os.sched_getaffinity(0)), "platform": platform.platform(),
+            "python": platform.python_version(), "numpy": np.__version__,
+            "mujoco": mujoco.__version__}
+
+
+def targets(results: dict) -> list[dict]:
+    """The issue's targets with the measured figures and PASS/MISS."""
+    rows = [{"target": f"online mode >= {TARGET_ONLINE_RTF:g}x real time on one core",
+             "measured": f"{results['online']['realtime_factor']:.1f}x",
+             "pass": results["online"]["realtime_factor"] >= TARGET_ONLINE_RTF}]
+    for threads in ("1", "2"):
+        ratio = (results["batch"][threads]["us_per_sim_step"]
+                 / results["rollout"][threads]["us_per_sim_step"])
+        rows.append({"target": f"batch <= {TARGET_BATCH_OVER_ROLLOUT:g}x the rollout limit per "
+                               f"sim-step ({threads} thread{'s' if threads == '2' else ''})",
+                     "measured": f"{ratio:.2f}x", "pass": ratio <= TARGET_BATCH_OVER_ROLLOUT})
+    for name in ("batch", "batch_no_reevaluation"):
+        wall = results["tuning"][name]["wall_s"]
+        label = "" if name == "batch" else ", best not re-run"
+        rows.append({"target": f"paper-size tuning in batch mode < {TARGET_TUNING_WALL:g} s "
+                               f"wall on 2 cores{label}",
+                     "measured": f"{wall:.1f} s", "pass": wall < TARGET_TUNING_WALL})
+    return rows
+
+
+def markdown(report: dict) -> str:
+    r, m = report["results"], report["machine"]
+    b, ro, t = r["batch"], r["rollout"], r["tuning"]
+    py = r["python_tick"]["us_per_tick"]
+    n = str(b["particles"])
+    lines = [
+        "# Performance",
+        "",
+        "Generated by `scripts/bench.py`; do not edit by hand.",
+        "",
+        f"- Date: {report['date']}",
+        f"- Command: `{report['command']}`" + (" (quick smoke run)" if report["quick"] else ""),
+        f"- Machine: {m['cpu']}, {m['logical_cpus']} logical CPUs ({m['usable_cpus']} usable), "
+        f"{m['platform']}; Python {m['python']}, numpy {m['numpy']}, MuJoCo {m['mujoco']}",
+        f"- Load average (1 min) before / after: {report['load_before'][0]:.2f} / "
+        f"{report['load_after'][0]:.2f} (the machine is shared; other runs inflate every "
+        "figure)",
+        f"- Scene: `{OBJECT}` spring object, 0.5 ms Euler steps, 1 kHz control (2 steps/tick)",
+        "",
+        "## Measurements",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| physics, callback backend (Python mjcb_act_dyn) | "
+        f"{r['physics']['callback']['us_per_step']:.2f} µs/step |",
+        f"| physics, native dcmotor backend | {r['physics']['native']['us_per_step']:.2f} µs/step |",
+        f"| online mode (controller in the step), realtime factor | "
+        f"{r['online']['realtime_factor']:.1f}x |",
+        f"| batch mode, {n} sims, 1 thread: aggregate realtime factor | "
+        f"{b['1']['realtime_factor']:.1f}x ({b['1']['us_per_sim_step']:.2f} µs/sim-step, "
+        f"{b['1']['us_per_tick']:.0f} µs/tick) |",
+        f"| batch mode, {n} sims, 2 threads: aggregate realtime factor | "
+        f"{b['2']['realtime_factor']:.1f}x ({b['2']['us_per_sim_step']:.2f} µs/sim-step, "
+        f"{b['2']['us_per_tick']:.0f} µs/tick) |",
+        f"| mujoco.rollout limit, {n} sims, 1 thread | {ro['1']['us_per_sim_step']:.2f} "
+        "µs/sim-step |",
+        f"| mujoco.rollout limit, {n} sims, 2 threads | {ro['2']['us_per_sim_step']:.2f} "
+        "µs/sim-step |",
+        f"| Python tick (vectorised controller + cycle), n = 1 / {n} | {py['1']:.0f} / "
+        f"{py[n]:.0f} µs |",
+        f"| tuning {t['particles']}×{t['iterations']}, online | {t['online']['wall_s']:.1f} s "
+        f"(best ISE {t['online']['best_ise']:.4f} N²·s) |",
+        f"| tuning {t['particles']}×{t['iterations']}, batch, 2 threads | "
+        f"{t['batch']['wall_s']:.1f} s (best ISE {t['batch']['best_ise']:.4f} N²·s) |",
+        f"| tuning {t['particles']}×{t['iterations']}, batch, 2 threads, best not re-run | "
+        f"{t['batch_no_reevaluation']['wall_s']:.1f} s |",
+        f"| hold ISE of the nominal optimum, online / batch | {r['online']['ise_optimum']:.4f}"
+        f" / {b['ise_optimum']:.4f} N²·s |",
+        f"| peak resident memory (whole run) | {r['memory']['max_rss_mib']:.0f} MiB |",
+        f"| traced Python peak of one batch call | "
+        f"{r['memory']['batch_call_traced_peak_mib']:.2f} MiB |",
+        "",
+        "## Targets",
+        "",
+        "| target | measured | verdict |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {row['target']} | {row['measured']} | {'PASS' if row['pass'] else 'MISS'} |"
+              for row in report["targets"]]
+    lines += ["", "## What bounds the figures", ""] + bounds(report)
+    return "\n".join(lines) + "\n"
+
+
+def bounds(report: dict) -> list[str]:
+    """Plain-text explanation, with the numbers of this run."""
+    r = report["results"]
+    n = r["batch"]["particles"]
+    py = r["python_tick"]["us_per_tick"][str(n)]
+    physics_tick = {t: r["rollout"][t]["us_per_sim_step"] * 2 * n for t in ("1", "2")}
+    return [
+        f"- **Batch mode** pays, per control tick, the physics of {n} simulations × 2 steps "
+        f"(about {physics_tick['1']:.0f} µs on 1 thread, {physics_tick['2']:.0f} µs on 2, at "
+        f"the rollout rate) plus one Python tick of the vectorised controller and grip cycle "
+        f"({py:.0f} µs, whatever n is: some 90 numpy calls on arrays of {n}, most of them "
+        "allocating temporaries inside `HybridForceController.update` and "
+        "`GripCycleRunner.tick`). The Python tick does not shrink with threads, so the 2-thread "
+        "ratio to the rollout limit is bounded by (physics/2 + Python) / (physics/2). The "
+        "evaluator's own loop adds about 2 µs per tick and allocates nothing.",
+        "- **Re-running the best** (TunerConfig.reevaluate_best) is a batch of one: a full cycle "
+        "at the Python tick rate, 11 times in a 12-iteration tuning. In batch mode it repeats "
+        "the remembered cost exactly (every cycle starts from the same state), so it buys "
+        "nothing unless the caller changes the object between iterations.",
+        "- **Online mode** runs the scalar controller inside `mjcb_control` and the motor in a "
+        "Python `mjcb_act_dyn`: two Python calls per physics step, on one core.",
+        "- **The rollout limit** is MuJoCo alone: the same trajectory open-loop, no Python "
+        "between steps.",
+    ]
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true",
+                        help="a fast smoke run (small swarm, 2 iterations); writes nothing "
+                             "unless --out is given")
+    parser.add_argument("--out", type=Path, default=None,
+                        help=f"JSON file to write; the markdown goes next to it as .md "
+                             f"(default {DEFAULT_OUT.relative_to(ROOT)}, not with --quick)")
+    args = parser.parse_args(argv)
+    out = args.out if args.out is not None else (None if args.quick else DEFAULT_OUT)
+    size = QUICK if args.quick else FULL
+    report = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+              "command": " ".join(["python", "scripts/bench.py", *sys.argv[1:]]),
+              "quick": args.quick, "machine": machine(), "load_before": os.getloadavg()}
+    results = {}
+    for name, measure in (("physics", physics), ("online", online), ("batch", batch),
+                          ("python_tick", python_tick), ("rollout", rollout_limit),
+                          ("tuning", tuning), ("memory", memory)):
+        start = time.perf_counter()
+        results[name] = measure(size)
+        print(f"{name}: {time.perf_counter() - start:.1f} s, load {os.getloadavg()[0]:.2f}",
+              file=sys.stderr)
+    report["results"] = results
+    report["load_after"] = os.getloadavg()
+    report["targets"] = targets(results)
+    text = markdown(report)
+    if out is None:
+        print(text)
+        return
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(report, indent=2) + "\n")
+    out.with_suffix(".md").write_text(text)
+    print(f"wrote {out} and {out.with_suffix('.md')}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,272 @@
+#!/usr/bin/env python3
+"""Tune the PSO hybrid force controller online on one object, then grip with the result.
+
+The controller runs inside the MuJoCo physics step. Learning evaluates one grip
+cycle (open, close, hold) per particle on the same running plant, as on
+hardware; then a final grip with the best (m, b, k) is recorded. Outputs, in
+--out: <object>.mp4 (the final grip with a live force panel), <object>.png
+(force against command with bang-bang shaded, and the PSO convergence),
+<object>.json (the summary) and <object>.log (one line per iteration).
+
+Examples:
+  python scripts/grip.py --object soft
+  python scripts/grip.py --object nominal --change-to soft --change-at 6
+  python scripts/grip.py --object hard --controller impedance --no-video
+
+Rendering is off-screen: MUJOCO_GL is respected if set; otherwise EGL, then OSMesa.
+Usage errors exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import math
+import os
+import sys
+import tempfile
+import time
+
+# pso_mujoco.params is pure Python: importing it does not import mujoco, which must not be
+# imported before MUJOCO_GL is chosen.
+from pso_mujoco.params import LOAD_CELL_RATING_N, OBJECTS
+
+OBJECT_NAMES = tuple(OBJECTS)
+# As pso_mujoco.job.CONTROLLERS and pso_mujoco.scene.MOTOR_BACKENDS (those modules import
+# mujoco); tests/test_grip.py holds them equal.
+CONTROLLER_NAMES = ("hybrid", "impedance", "fixed")
+MOTOR_NAMES = ("callback", "native")
+
+
+class UsageError(Exception):
+    """A bad command line: one line on stderr, exit code 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, no usage dump
+        raise UsageError(message)
+
+
+def _choice(kind: str, names: tuple[str, ...]):
+    def parse(value: str) -> str:
+        if value in names:
+            return value
+        close = difflib.get_close_matches(value, names, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise argparse.ArgumentTypeError(
+            f"unknown {kind} {value!r}: expected one of {', '.join(names)}{hint}")
+    return parse
+
+
+def _positive_int(value: str) -> int:
+    try:
+        number = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value!r}") from None
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {number}")
+    return number
+
+
+def _force(value: str) -> float:
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of newtons, got {value!r}") from None
+    if not (math.isfinite(number) and 0 < number < LOAD_CELL_RATING_N):
+        raise argparse.ArgumentTypeError(
+            f"expected a force > 0 N and below the load-cell rating {LOAD_CELL_RATING_N:.1f} N,"
+            f" got {value}")
+    return number
+
+
+def _even_size(limit: int):
+    def parse(value: str) -> int:
+        try:
+            number = int(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an even integer, got {value!r}") from None
+        if number % 2 or not 64 <= number <= limit:
+            raise argparse.ArgumentTypeError(
+                f"expected an even number of pixels in 64..{limit}, got {number}")
+        return number
+    return parse
+
+
+def build_parser() -> Parser:
+    p = Parser(prog="grip.py", description=__doc__.split("\n\n")[0],
+               epilog="\n\n".join(__doc__.split("\n\n")[1:]),
+               formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--object", type=_choice("object", OBJECT_NAMES), default="soft",
+                   help="object to grip: soft 200 N/m, nominal 1000 N/m, hard 5000 N/m, or "
+                        "sponge (deformable, stiffening) (default: soft)")
+    p.add_argument("--force", type=_force, default=10.0, help="force command in N (default 10)")
+    p.add_argument("--iterations", type=_positive_int, default=12,
+                   help="PSO iterations (default 12, the paper's optimum)")
+    p.add_argument("--particles", type=_positive_int, default=24,
+                   help="PSO particles, one grip cycle each per iteration (default 24)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--controller", type=_choice("controller", CONTROLLER_NAMES),
+                   default="hybrid",
+                   help="hybrid: bang-bang + PSO-tuned impedance (the paper); impedance: the same "
+                        "without bang-bang; fixed: no tuning, the nominal optimum (m, b, k) "
+                        "(default: hybrid)")
+    p.add_argument("--impedance", type=float, nargs=3, metavar=("M", "B", "K"),
+                   help="(m, b, k) of the fixed controller (default: 0.01 15.4 5.4)")
+    p.add_argument("--change-to", type=_choice("object", OBJECT_NAMES), metavar="OBJECT",
+                   help="swap in this spring object mid-run (the paper's 1000 -> 200 N/m change "
+                        "is --object nominal --change-to soft)")
+    p.add_argument("--change-at", type=int, metavar="ITERATION",
+                   help="iteration (0-based) before which the object changes")
+    p.add_argument("--motor", type=_choice("motor", MOTOR_NAMES), default="callback",
+                   help="callback: electrical dynamics in mjcb_act_dyn; native: MuJoCo's "
+                        "<dcmotor> (default: callback)")
+    p.add_argument("--linear-search", action="store_true",
+                   help="PSO in linear (m, b, k) like the paper, instead of log10")
+    p.add_argument("--realistic-sensors", action="store_true",
+                   help="load-cell noise and filter, encoder quantisation (README)")
+    p.add_argument("--out", default="videos", help="output folder (default: videos/)")
+    p.add_argument("--summary", help="summary JSON path (default: <out>/<object>.json)")
+    p.add_argument("--no-video", action="store_true", help="skip the video")
+    p.add_argument("--width", type=_even_size(1280), default=640, help="video width (default 640)")
+    p.add_argument("--height", type=_even_size(720), default=360,
+                   help="video height (default 360)")
+    p.add_argument("--fps", type=_positive_int, default=30, help="video frame rate (default 30)")
+    p.add_argument("--camera", default="overview", help="scene camera: overview, side or top")
+    return p
+
+
+def _check_writable(folder: str, what: str) -> None:
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder):
+            pass
+    except OSError as error:
+        raise UsageError(f"argument {what}: cannot write to {folder!r}: "
+                         f"{error.strerror or error}") from None
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    args = build_parser().parse_args(argv)
+    if (args.change_to is None) != (args.change_at is None):
+        raise UsageError("argument --change-to/--change-at: give both or neither")
+    if args.change_at is not None and not 0 <= args.change_at < args.iterations:
+        raise UsageError(f"argument --change-at: expected an iteration in 0..{args.iterations - 1}"
+                         f", got {args.change_at}")
+    if args.change_to is not None and "sponge" in (args.object, args.change_to):
+        raise UsageError("argument --change-to: the sponge cannot be swapped mid-run "
+                         "(only soft, nominal and hard)")
+    if args.camera not in ("overview", "side", "top"):
+        raise UsageError(f"argument --camera: unknown camera {args.camera!r}: expected one of "
+                         "overview, side, top")
+    _check_writable(args.out, "--out")
+    if args.summary:
+        _check_writable(os.path.dirname(os.path.abspath(args.summary)), "--summary")
+    return args
+
+
+class ProgressBar:
+    """One line on a terminal, rewritten per iteration; silent when stderr is not a tty."""
+
+    def __init__(self, stream=sys.stderr) -> None:
+        self.stream = stream
+        self.enabled = stream.isatty()
+        self.start = time.perf_counter()
+
+    def __call__(self, done: int, total: int, report) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        eta = f"{elapsed / done * (total - done):4.0f} s left" if done else "  estimating"
+        bar = "#" * int(20 * done / total)
+        line = f"\r[{bar:<20}] iteration {done}/{total} {eta}"
+        if report is not None and report.best is not None:
+            b = report.best
+            line += (f" | best ISE {report.best_cost:.4g} N²s (f={report.best_fitness:.3g})"
+                     f" m={b.m:.3g} b={b.b:.3g} k={b.k:.3g}"
+                     f" | bang-bang {100 * report.bangbang_fraction:.0f} %")
+        self.stream.write(line[:200])
+        self.stream.flush()
+        if done == total:
+            self.stream.write("\n")
+
+
+def _print_table(data: dict) -> None:
+    final, learning = data["final"], data["learning"]
+    best = data["best"]
+    settle = final["settle_time_s"]
+    rows = [
+        ("object", f"{data['object']} ({data['stiffness_N_per_m']:g} N/m)"),
+        ("controller / motor", f"{data['controller']} / {data['motor']}"),
+        ("best m, b, k", f"{best['m']:.4g} kg, {best['b']:.4g} N·s/m, {best['k']:.4g} N/m"),
+        ("best found at iteration", str(data["best_iteration"])),
+        ("final ISE", f"{final['ise']:.4g} N²·s"),
+        ("settle time (±2 %)", "not settled" if settle is None else f"{settle:.3f} s"),
+        ("overshoot", f"{final['overshoot_N']:.3f} N"),
+        ("steady-state error", f"{final['steady_state_error_N']:.4f} N"),
+        ("peak force, final / learning",
+         f"{final['peak_force_N']:.2f} N / {learning['peak_force_N']:.2f} N"),
+        ("bang-bang share in learning", f"{100 * learning['bangbang_fraction']:.1f} %"),
+        ("simulated / wall", f"{data['sim_time_s']:.0f} s / {data['wall_time_s']:.1f} s "
+                             f"({data['realtime_factor']:.1f}x real time)"),
+        ("video", str(data["video"])),
+        ("figure", data["figure"]),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}}  {value}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = parse(sys.argv[1:] if argv is None else argv)
+        if not args.no_video:
+            from pso_mujoco.render import NoGLBackendError, choose_gl_backend
+
+            try:
+                choose_gl_backend()
+            except NoGLBackendError as error:
+                raise UsageError(f"argument --no-video: {error}") from None
+    except UsageError as error:
+        print(f"grip.py: error: {error}", file=sys.stderr)
+        return 2
+
+    from pso_mujoco.job import JobConfig, run_job, write_outputs
+    from pso_mujoco.sensors import SensorModel
+    from pso_mujoco.tuner import ImpedanceParams
+
+    config = JobConfig(
+        object=args.object, force=args.force, iterations=args.iterations,
+        particles=args.particles, seed=args.seed, controller=args.controller,
+        change_to=args.change_to, change_at=args.change_at, motor=args.motor,
+        log_space=not args.linear_search,
+        sensors=SensorModel.realistic() if args.realistic_sensors else SensorModel(),
+        **({"fixed": ImpedanceParams(*args.impedance)} if args.impedance else {}),
+    )
+    log_path = os.path.join(args.out, f"{args.object}.log")
+    with open(log_path, "w", buffering=1) as log_file:  # line-buffered: survives a crash
+        def log(line: str) -> None:
+            log_file.write(line + "\n")
+
+        log(f"grip.py {' '.join(sys.argv[1:] if argv is None else argv)}")
+        cycles = args.iterations * (args.particles + (args.controller != "fixed"))
+        print(f"{args.controller} on {args.object}: {args.iterations} iterations x "
+              f"{args.particles} particles = {cycles} grip cycles, then a final grip",
+              file=sys.stderr)
+        result = run_job(config, progress=ProgressBar(), log=log, fps=args.fps)
+        try:
+            data = write_outputs(result, out_dir=args.out, summary_path=args.summary,
+                                 video=not args.no_video, width=args.width, height=args.height,
+                                 fps=args.fps, camera=args.camera)
+        except Exception as error:  # the summary and figure are already written
+            log(f"rendering failed: {error!r}")
+            print(f"grip.py: rendering failed ({error}); the summary and figure are in "
+                  f"{args.out}", file=sys.stderr)
+            return 1
+        log(f"done: {data['sim_time_s']:.1f} s simulated in {data['wall_time_s']:.1f} s")
+    _print_table(data)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
