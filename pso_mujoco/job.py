@@ -343,9 +343,10 @@ def render_final_grip(result: JobResult, *, width: int, height: int,
     carriage = int(model.joint(NAMES.carriage).qposadr[0])
     panel_width = width // 3
     t0 = final.t[0]
+    name = result.config.object
     panel = ForcePanel(width=panel_width, height=height, t=final.t - t0, force=final.force,
                        command=final.command, in_band=final.in_band | (final.command <= 0),
-                       title=f"{result.config.object}, {OBJECTS[result.config.object].stiffness:g} N/m")
+                       title=f"{name}, {OBJECTS[name].stiffness:g} N/m")
     frames = []
     with offscreen_renderer(model, width=width - panel_width, height=height) as renderer:
         for time_s, qpos in zip(final.frame_times, final.frame_qpos, strict=True):
