@@ -94,22 +94,45 @@ def swarm(n: int, seed: int = 0) -> list[ImpedanceParams]:
 
 
 # --- the measurements --------------------------------------------------------------------
-def physics(size: Size) -> dict:
-    """µs per mj_step for each motor backend, constant voltage from the reset state."""
+@dataclass(frozen=True)
+class Workload:
+    """One grip cycle of the nominal optimum in batch mode, as the other measurements replay it."""
+
+    start: np.ndarray  # mjSTATE_INTEGRATION, the batch's open state
+    force: np.ndarray  # N, load cell read at each tick
+    angle: np.ndarray  # rad, encoder read at each tick
+    control: np.ndarray  # V, per physics step (each tick's voltage held for its steps)
+
+
+def workload() -> Workload:
+    evaluator = BatchEvaluator(object=OBJECT)
+    trace: list[tuple[float, float, float]] = []
+    run_sequential(OPTIMUM, start=evaluator.start, object=OBJECT, trace=trace)
+    force, angle, voltage = (np.array(column) for column in zip(*trace, strict=True))
+    ratio = int(round(evaluator.config.control_period / evaluator.model.opt.timestep))
+    return Workload(start=evaluator.start.physics, force=force, angle=angle,
+                    control=np.repeat(voltage, ratio))
+
+
+def physics(size: Size, work: Workload) -> dict:
+    """µs per mj_step for each motor backend: the grip cycle's voltages, open loop."""
     out = {}
+    steps = min(size.physics_steps, len(work.control))
     for backend in ("callback", "native"):
         with Plant.make(object=OBJECT, motor=backend) as plant:
-            def run(plant=plant) -> None:
-                plant.reset()
-                plant.voltage = PHYSICS_VOLTAGE
-                plant.step(size.physics_steps)
+            model, data = plant.model, plant.data
+
+            def run(model=model, data=data) -> None:
+                mujoco.mj_setState(model, data, work.start, mujoco.mjtState.mjSTATE_INTEGRATION)
+                for volts in work.control[:steps]:
+                    data.ctrl[0] = volts
+                    mujoco.mj_step(model, data)
             wall = best_of(size.repeats, run)
-        out[backend] = {"us_per_step": wall / size.physics_steps * 1e6,
-                        "steps": size.physics_steps}
+        out[backend] = {"us_per_step": wall / steps * 1e6, "steps": steps}
     return out
 
 
-def online(size: Size) -> dict:
+def online(size: Size, work: Workload) -> dict:
     """Realtime factor of grip cycles with the controller in the step (one core)."""
     with Plant.make(object=OBJECT) as plant, InStepEvaluator(plant=plant) as evaluator:
         evaluator.run_cycle(OPTIMUM)  # the first cycle starts from reset: not typical
@@ -121,76 +144,79 @@ def online(size: Size) -> dict:
             "cycles": size.online_cycles, "ise_optimum": results[-1].ise}
 
 
-def batch(size: Size) -> dict:
+def batch(size: Size, work: Workload) -> dict:
     """Aggregate realtime factor and µs per simulation-step of batch mode, 1 and 2 threads."""
     params = swarm(size.particles)
     out = {}
     for threads in (1, 2):
         evaluator = BatchEvaluator(object=OBJECT, threads=threads)
-        evaluator.run_cycles(params)  # builds the batch
-        results = []
-        wall = best_of(size.repeats, lambda ev=evaluator: results.append(ev.run_cycles(params)))
-        last = results[-1]
+        last = evaluator.run_cycles(params)  # also builds the batch
+
+        def run(evaluator=evaluator) -> None:
+            evaluator.run_cycles(params)
+        wall = best_of(size.repeats, run)
         sim = sum(result.duration for result in last)
         steps = sim / evaluator.model.opt.timestep
         ticks = max(result.duration for result in last) / evaluator.config.control_period
         out[str(threads)] = {"realtime_factor": sim / wall, "us_per_sim_step": wall / steps * 1e6,
                              "us_per_tick": wall / ticks * 1e6, "wall_s": wall, "sim_s": sim}
-    evaluator = BatchEvaluator(object=OBJECT)
-    out["ise_optimum"] = evaluator.run_cycle(OPTIMUM).ise
+    out["ise_optimum"] = BatchEvaluator(object=OBJECT).run_cycle(OPTIMUM).ise
+    out["ise_optimum_held"] = BatchEvaluator(object=OBJECT, warm_up=OPTIMUM).run_cycle(OPTIMUM).ise
     out["particles"] = size.particles
     return out
 
 
-def python_tick(size: Size) -> dict:
-    """µs of one vectorised controller + cycle tick (no physics): batch mode's Python cost."""
+def python_tick(size: Size, work: Workload) -> dict:
+    """µs per tick of the vectorised controller + grip cycle alone, on the cycle's readings.
+
+    Every lane replays the workload's load-cell and encoder readings, so the
+    controller and the cycle take the branches of a real grip: batch mode's
+    Python cost per tick, without physics.
+    """
     evaluator = BatchEvaluator(object=OBJECT)
-    ticks = 2000 if size is FULL else 200
     out = {}
     for n in (1, size.particles):
-        controller = HybridForceController(config=evaluator.config, n=n)
-        runner = GripCycleRunner(cycle=evaluator.cycle, controller=controller)
-        force, angle = np.full(n, 9.0), np.full(n, 0.1)  # N, rad: inside the band
-        controller.reset(angle)
-        runner.start()
+        forces = [np.full(n, value) for value in work.force]
+        angles = [np.full(n, value) for value in work.angle]
 
-        def run(runner=runner, force=force, angle=angle) -> None:
-            for _ in range(ticks):
-                runner.tick(force, angle)
-        out[str(n)] = best_of(size.repeats, run) / ticks * 1e6
-    return {"us_per_tick": out}
+        def run(n=n, forces=forces, angles=angles) -> None:
+            controller = HybridForceController(config=evaluator.config, n=n)
+            runner = GripCycleRunner(cycle=evaluator.cycle, controller=controller)
+            controller.set_impedance(OPTIMUM.m, OPTIMUM.b, OPTIMUM.k)
+            controller.reset(angles[0])
+            runner.start()
+            tick = runner.tick
+            for force, angle in zip(forces, angles, strict=True):
+                tick(force, angle)
+        out[str(n)] = best_of(size.repeats, run) / len(forces) * 1e6
+    return {"us_per_tick": out, "ticks": len(work.force)}
 
 
-def rollout_limit(size: Size) -> dict:
-    """µs per simulation-step of open-loop mujoco.rollout on the batch's own trajectory."""
-    evaluator = BatchEvaluator(object=OBJECT)
-    model = evaluator.model
-    voltages: list[float] = []
-    run_sequential(OPTIMUM, start=evaluator.start, object=OBJECT,
-                   voltages=voltages)
-    ratio = int(round(evaluator.config.control_period / model.opt.timestep))
-    control = np.repeat(np.asarray(voltages), ratio)[None, :, None]  # (1, nstep, nu) V
-    nstep = control.shape[1]
+def rollout_limit(size: Size, work: Workload) -> dict:
+    """µs per simulation-step of open-loop mujoco.rollout: the batch's trajectory, no Python."""
+    model = BatchEvaluator(object=OBJECT).model
     data = mujoco.MjData(model)
-    mujoco.mj_setState(model, data, evaluator.start.physics, mujoco.mjtState.mjSTATE_INTEGRATION)
+    mujoco.mj_setState(model, data, work.start, mujoco.mjtState.mjSTATE_INTEGRATION)
     mujoco.mj_forward(model, data)
     initial = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_getState(model, data, initial, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     initial = np.tile(initial, (size.particles, 1))
-    control = np.tile(control, (size.particles, 1, 1))
+    control = np.tile(work.control[None, :, None], (size.particles, 1, 1))  # V
+    nstep = control.shape[1]
     out = {}
     for threads in (1, 2):
         datas = [mujoco.MjData(model) for _ in range(threads)]
         with rollout.Rollout(nthread=threads if threads > 1 else 0) as pool:
-            wall = best_of(size.repeats,
-                           lambda p=pool, d=datas: p.rollout(model, d, initial, control))
+            def run(pool=pool, datas=datas) -> None:
+                pool.rollout(model, datas, initial, control)
+            wall = best_of(size.repeats, run)
         out[str(threads)] = {"us_per_sim_step": wall / (size.particles * nstep) * 1e6,
                              "wall_s": wall}
     out["steps_per_sim"] = nstep
     return out
 
 
-def tuning(size: Size) -> dict:
+def tuning(size: Size, work: Workload) -> dict:
     """Wall seconds of a paper-size tuning (particles × iterations), online and batch."""
     pso = PSOConfig(particles=size.particles, iterations=size.iterations, log_space=True)
     out = {"particles": size.particles, "iterations": size.iterations}
@@ -210,7 +236,7 @@ def tuning(size: Size) -> dict:
     return out
 
 
-def memory(size: Size) -> dict:
+def memory(size: Size, work: Workload) -> dict:
     """Peak resident memory of this run, and traced Python peak of one batch call."""
     evaluator = BatchEvaluator(object=OBJECT, threads=2)
     params = swarm(size.particles)
@@ -220,7 +246,7 @@ def memory(size: Size) -> dict:
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
-    return {"max_rss_mib": rss / 1024, "batch_call_traced_peak_mib": peak / 2**20}
+    return {"max_rss_mib": rss / 1024, "batch_call_traced_peak_kib": peak / 1024}
 
 
 # --- machine, targets, report ------------------------------------------------------------
@@ -284,7 +310,8 @@ def markdown(report: dict) -> str:
         "|---|---|",
         f"| physics, callback backend (Python mjcb_act_dyn) | "
         f"{r['physics']['callback']['us_per_step']:.2f} µs/step |",
-        f"| physics, native dcmotor backend | {r['physics']['native']['us_per_step']:.2f} µs/step |",
+        f"| physics, native dcmotor backend | "
+        f"{r['physics']['native']['us_per_step']:.2f} µs/step |",
         f"| online mode (controller in the step), realtime factor | "
         f"{r['online']['realtime_factor']:.1f}x |",
         f"| batch mode, {n} sims, 1 thread: aggregate realtime factor | "
@@ -305,11 +332,12 @@ def markdown(report: dict) -> str:
         f"{t['batch']['wall_s']:.1f} s (best ISE {t['batch']['best_ise']:.4f} N²·s) |",
         f"| tuning {t['particles']}×{t['iterations']}, batch, 2 threads, best not re-run | "
         f"{t['batch_no_reevaluation']['wall_s']:.1f} s |",
-        f"| hold ISE of the nominal optimum, online / batch | {r['online']['ise_optimum']:.4f}"
-        f" / {b['ise_optimum']:.4f} N²·s |",
+        f"| hold ISE of the nominal optimum: online / batch (open start) / batch (held start) | "
+        f"{r['online']['ise_optimum']:.4f} / {b['ise_optimum']:.4f} / "
+        f"{b['ise_optimum_held']:.4f} N²·s |",
         f"| peak resident memory (whole run) | {r['memory']['max_rss_mib']:.0f} MiB |",
-        f"| traced Python peak of one batch call | "
-        f"{r['memory']['batch_call_traced_peak_mib']:.2f} MiB |",
+        f"| traced Python peak of one batch call ({n} sims) | "
+        f"{r['memory']['batch_call_traced_peak_kib']:.0f} KiB |",
         "",
         "## Targets",
         "",
@@ -362,12 +390,13 @@ def main(argv: list[str] | None = None) -> None:
     report = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
               "command": " ".join(["python", "scripts/bench.py", *sys.argv[1:]]),
               "quick": args.quick, "machine": machine(), "load_before": os.getloadavg()}
+    work = workload()
     results = {}
     for name, measure in (("physics", physics), ("online", online), ("batch", batch),
                           ("python_tick", python_tick), ("rollout", rollout_limit),
                           ("tuning", tuning), ("memory", memory)):
         start = time.perf_counter()
-        results[name] = measure(size)
+        results[name] = measure(size, work)
         print(f"{name}: {time.perf_counter() - start:.1f} s, load {os.getloadavg()[0]:.2f}",
               file=sys.stderr)
     report["results"] = results

@@ -1,0 +1,211 @@
+"""scripts/grip.py end to end: summary contract, video, figure, bad input."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCRIPT = os.path.join(ROOT, "scripts", "grip.py")
+
+SUMMARY_FIELDS = {
+    "object", "stiffness_N_per_m", "force_command_N", "controller", "motor", "seed",
+    "particles", "iterations", "best", "best_iteration", "best_ise_per_iteration", "final",
+    "learning", "sim_time_s", "wall_time_s", "realtime_factor", "video", "figure",
+}
+FINAL_FIELDS = {"ise", "settle_time_s", "overshoot_N", "steady_state_error_N", "peak_force_N"}
+
+
+def _load_script():
+    spec = importlib.util.spec_from_file_location("grip_script", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+grip = _load_script()
+
+
+def _check_summary(data: dict, *, object: str, iterations: int) -> None:
+    assert SUMMARY_FIELDS <= set(data)
+    assert set(data["best"]) == {"m", "b", "k"}
+    assert FINAL_FIELDS <= set(data["final"])
+    assert {"peak_force_N", "bangbang_fraction"} <= set(data["learning"])
+    assert data["object"] == object
+    assert len(data["best_ise_per_iteration"]) == iterations
+    assert data["realtime_factor"] == pytest.approx(data["sim_time_s"] / data["wall_time_s"])
+    values = [v for v in data["best_ise_per_iteration"] if v is not None]
+    assert values, "some particle scored"
+    assert np.all(np.diff(values) <= 0), "the best ISE never increases"
+    assert 0 <= data["best_iteration"] < iterations
+    assert data["best_ise_per_iteration"][data["best_iteration"]] == min(values)
+    assert 0.0 <= data["learning"]["bangbang_fraction"] <= 1.0
+    assert data["learning"]["peak_force_N"] > 0
+    assert os.path.isfile(data["figure"])
+
+
+@pytest.mark.parametrize("name", ["soft", "nominal", "hard", "sponge"])
+def test_grip_runs_end_to_end_on_each_object(name, tmp_path, capsys):
+    code = grip.main(["--object", name, "--iterations", "2", "--particles", "3", "--no-video",
+                      "--out", str(tmp_path), "--seed", "1"])
+    assert code == 0
+    data = json.loads((tmp_path / f"{name}.json").read_text())
+    _check_summary(data, object=name, iterations=2)
+    assert data["video"] is None
+    assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+    log = (tmp_path / f"{name}.log").read_text().splitlines()
+    assert sum(line.startswith("iteration") for line in log) == 2
+    assert "best m, b, k" in capsys.readouterr().out, "the run ends with a summary table"
+
+
+def test_grip_change_of_object_mid_run(tmp_path):
+    code = grip.main(["--object", "nominal", "--change-to", "soft", "--change-at", "1",
+                      "--iterations", "2", "--particles", "3", "--no-video",
+                      "--out", str(tmp_path)])
+    assert code == 0
+    data = json.loads((tmp_path / "nominal.json").read_text())
+    assert data["change"] == {"to": "soft", "at_iteration": 1}
+    log = (tmp_path / "nominal.log").read_text()
+    assert "object changed to 'soft'" in log
+
+
+@pytest.mark.parametrize("controller", ["impedance", "fixed"])
+def test_grip_baseline_controllers(controller, tmp_path):
+    code = grip.main(["--object", "hard", "--controller", controller, "--iterations", "2",
+                      "--particles", "2", "--no-video", "--out", str(tmp_path)])
+    assert code == 0
+    data = json.loads((tmp_path / "hard.json").read_text())
+    assert data["controller"] == controller
+    if controller == "fixed":
+        assert data["best"] == {"m": 0.01, "b": 15.4, "k": 5.4}
+
+
+def _read_video(path: str):
+    import imageio_ffmpeg
+
+    reader = imageio_ffmpeg.read_frames(path)
+    meta = next(reader)
+    width, height = meta["size"]
+    frames = [np.frombuffer(f, dtype=np.uint8).reshape(height, width, 3) for f in reader]
+    return meta, frames
+
+
+def test_grip_video_decodes_with_frames_that_show_the_grip(tmp_path):
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    done = subprocess.run(
+        [sys.executable, SCRIPT, "--object", "nominal", "--iterations", "1", "--particles", "2",
+         "--width", "320", "--height", "240", "--fps", "20", "--out", str(tmp_path)],
+        env=env, capture_output=True, text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr
+    data = json.loads((tmp_path / "nominal.json").read_text())
+    assert data["video"] == str(tmp_path / "nominal.mp4")
+    meta, frames = _read_video(data["video"])
+    assert meta["size"] == (320, 240)
+    assert meta["fps"] == pytest.approx(20)
+    # One frame per 1/20 s of the final grip (open, close, 2 s hold), give or take one.
+    hold = 2.0
+    assert len(frames) >= 20 * hold
+    variances = [float(frame.astype(float).var()) for frame in frames]
+    assert min(variances) > 100.0, "frames are not blank"
+    scene = [frame[:, : 320 - 320 // 3] for frame in frames]
+    changes = [float(np.abs(a.astype(int) - b.astype(int)).mean())
+               for a, b in zip(scene, scene[1:], strict=False)]
+    assert max(changes[: len(changes) // 2]) > 0.5, "the jaw moves: consecutive frames differ"
+
+
+def test_rendering_failure_keeps_summary_and_figure(tmp_path, monkeypatch, capsys):
+    import pso_mujoco.job as job
+
+    def broken(*_args, **_kwargs):
+        raise RuntimeError("simulated GL failure")
+
+    monkeypatch.setattr(job, "render_final_grip", broken)
+    monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
+    code = grip.main(["--object", "hard", "--iterations", "1", "--particles", "2",
+                      "--out", str(tmp_path)])
+    assert code == 1
+    assert "rendering failed" in capsys.readouterr().err
+    data = json.loads((tmp_path / "hard.json").read_text())
+    assert data["video"] is None
+    assert (tmp_path / "hard.png").is_file()
+    assert not list(tmp_path.glob(".tmp-*")), "no half-written files left behind"
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--object", "sofft"], "argument --object: unknown object 'sofft': expected one of "
+                                "soft, nominal, hard, sponge; did you mean 'soft'?"),
+        (["--force", "0"], "argument --force: expected a force > 0 N"),
+        (["--force", "-3"], "argument --force: expected a force > 0 N"),
+        (["--force", "200"], "below the load-cell rating 147.1 N, got 200"),
+        (["--force", "ten"], "argument --force: expected a number of newtons, got 'ten'"),
+        (["--iterations", "0"], "argument --iterations: expected an integer >= 1, got 0"),
+        (["--particles", "0"], "argument --particles: expected an integer >= 1, got 0"),
+        (["--controller", "hybird"], "did you mean 'hybrid'?"),
+        (["--motor", "natve"], "did you mean 'native'?"),
+        (["--change-to", "soft"], "argument --change-to/--change-at: give both or neither"),
+        (["--change-to", "soft", "--change-at", "99"], "expected an iteration in 0..11"),
+        (["--object", "sponge", "--change-to", "soft", "--change-at", "1"], "sponge cannot"),
+        (["--width", "333"], "argument --width: expected an even number of pixels"),
+        (["--camera", "front"], "argument --camera: unknown camera 'front'"),
+        (["--bogus"], "unrecognized arguments: --bogus"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(argv, message, capsys, tmp_path):
+    code = grip.main([*argv, "--out", str(tmp_path), "--no-video"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, "one line"
+    assert err.startswith("grip.py: error: ")
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_unwritable_out_exits_2(tmp_path, capsys):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    code = grip.main(["--out", str(blocker / "videos"), "--no-video"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("grip.py: error: argument --out: cannot write to")
+
+
+def test_no_gl_backend_exits_2(tmp_path, monkeypatch, capsys):
+    import pso_mujoco.render as render
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.setattr(render, "probe_gl_backend", lambda name, **_: f"{name} is missing")
+    code = grip.main(["--out", str(tmp_path)])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "no off-screen GL backend works (egl: egl is missing; osmesa: osmesa is missing)" in err
+    assert err.count("\n") == 1
+
+
+def test_help_explains_the_flags():
+    done = subprocess.run([sys.executable, SCRIPT, "--help"], capture_output=True, text=True,
+                          check=False, timeout=60)
+    assert done.returncode == 0
+    for flag in ("--object", "--force", "--iterations", "--particles", "--seed", "--controller",
+                 "--change-to", "--change-at", "--motor", "--out", "--no-video", "--width",
+                 "--height", "--fps", "--summary"):
+        assert flag in done.stdout
+
+
+def test_script_names_match_the_library():
+    from pso_mujoco.job import CONTROLLERS
+    from pso_mujoco.params import OBJECTS
+    from pso_mujoco.scene import MOTOR_BACKENDS
+
+    assert grip.CONTROLLER_NAMES == CONTROLLERS
+    assert grip.MOTOR_NAMES == MOTOR_BACKENDS
+    assert set(grip.OBJECT_NAMES) == set(OBJECTS)
+    assert math.isclose(grip.LOAD_CELL_RATING_N, 147.09975)
