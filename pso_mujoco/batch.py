@@ -298,6 +298,7 @@ class _Lanes:
         self.spring = None
         if spring >= 0:  # per-simulation object: expanded once, written at every call
             dof = int(model.jnt_dofadr[spring])
+            self.free_play = float(model.jnt_range[spring, 1])  # m past the rest length
             self.spring = (batch.expand("jnt_stiffness")[:, spring],
                            batch.expand("dof_damping")[:, dof],
                            batch.expand("jnt_range")[:, spring])
@@ -313,7 +314,7 @@ class _Lanes:
         stiffness, damping, travel = self.spring
         stiffness[:] = [obj.stiffness for obj in objects]  # N/m
         damping[:] = [obj.damping for obj in objects]  # N·s/m
-        travel[:] = [(-obj.max_compression, 0.002) for obj in objects]  # m, as scene.py
+        travel[:] = [(-obj.max_compression, self.free_play) for obj in objects]  # m
 
     def capture(self, newly: np.ndarray) -> None:
         """Freeze the metrics of the simulations whose cycles just ended."""

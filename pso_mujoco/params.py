@@ -20,6 +20,7 @@ __all__ = [
     "MotorParams",
     "OBJECTS",
     "ObjectParams",
+    "SPRING_PAD_DAMPING_RATIO",
     "SPRING_PAD_MASS",
     "SimParams",
     "TABLE_I",
@@ -177,16 +178,20 @@ class ObjectParams:
 SPRING_PAD_MASS = 0.020
 
 
-def _critical_damping(stiffness: float) -> float:
-    """c = 2·√(k·m_pad), N·s/m: the spring pad's damping for a damping ratio of 1."""
-    return 2.0 * math.sqrt(stiffness * SPRING_PAD_MASS)
+#: Damping ratio of a spring object's pad: overdamped, as foam is.
+SPRING_PAD_DAMPING_RATIO = 2.0
+
+
+def _pad_damping(stiffness: float) -> float:
+    """c = 2·ζ·√(k·m_pad), N·s/m: the spring pad's damping."""
+    return 2.0 * SPRING_PAD_DAMPING_RATIO * math.sqrt(stiffness * SPRING_PAD_MASS)
 
 
 #: The objects a user can grip. soft → nominal is the paper's 200 ↔ 1000 N/m change (Sec. V).
-#: Each spring object's damping makes its 20 g pad critically damped (ζ = 1), as a foam-like
-#: object is. With light damping (ζ ≈ 0.1) the rigid pad rings at √(k/m_pad) and, jolted by
-#: bang-bang switching, bounces off the jaw: load-cell spikes of 4 N that a real compliant
-#: object does not give. A heavier pad (50 g) did the same at ζ = 1.
+#: Each spring object's damping makes its 20 g pad overdamped (ζ = 2), as foam is. A lightly
+#: damped pad (ζ ≈ 0.1) rings at √(k/m_pad), and even a critically damped one (ζ = 1), jolted
+#: by bang-bang switching, runs ahead of the jaw, loses contact and hits it again: load-cell
+#: spikes of 2-4 N that a real compliant object does not give.
 OBJECTS: dict[str, ObjectParams] = {
     obj.name: obj
     for obj in (
@@ -194,7 +199,7 @@ OBJECTS: dict[str, ObjectParams] = {
             name="soft",
             kind="spring",
             stiffness=200.0,  # N/m, the paper's changed environment (Sec. V)
-            damping=_critical_damping(200.0),  # N·s/m: ζ = 1 on the pad (see above)
+            damping=_pad_damping(200.0),  # N·s/m: ζ = 2 on the pad (see above)
             max_compression=0.080,  # m: 16 N at the stop, beyond the 10 N command
             description="linear spring pad, 200 N/m (paper, changed environment)",
         ),
@@ -202,7 +207,7 @@ OBJECTS: dict[str, ObjectParams] = {
             name="nominal",
             kind="spring",
             stiffness=1000.0,  # N/m, the paper's nominal environment (Sec. V, eq. 6)
-            damping=_critical_damping(1000.0),  # N·s/m
+            damping=_pad_damping(1000.0),  # N·s/m
             max_compression=0.060,  # m: 60 N at the stop
             description="linear spring pad, 1000 N/m (paper, nominal environment)",
         ),
@@ -210,7 +215,7 @@ OBJECTS: dict[str, ObjectParams] = {
             name="hard",
             kind="spring",
             stiffness=5000.0,  # N/m, five times nominal
-            damping=_critical_damping(5000.0),  # N·s/m
+            damping=_pad_damping(5000.0),  # N·s/m
             max_compression=0.040,  # m: 200 N at the stop, above the stall force
             description="linear spring pad, 5000 N/m",
         ),

@@ -300,8 +300,10 @@ def markdown(report: dict) -> str:
         f"- Machine: {m['cpu']}, {m['logical_cpus']} logical CPUs ({m['usable_cpus']} usable), "
         f"{m['platform']}; Python {m['python']}, numpy {m['numpy']}, MuJoCo {m['mujoco']}",
         f"- Load average (1 min) before / after: {report['load_before'][0]:.2f} / "
-        f"{report['load_after'][0]:.2f} (the machine is shared; other runs inflate every "
-        "figure)",
+        f"{report['load_after'][0]:.2f}; after each measurement: "
+        + ", ".join(f"{name} {load:.2f}" for name, load in report["load_after_each"].items())
+        + ". The machine is shared: a load above 1 on 2 cores means another job held a "
+        "core, which inflates every figure and above all the 2-thread ones.",
         f"- Scene: `{OBJECT}` spring object, 0.5 ms Euler steps, 1 kHz control (2 steps/tick)",
         "",
         "## Measurements",
@@ -391,15 +393,17 @@ def main(argv: list[str] | None = None) -> None:
               "command": " ".join(["python", "scripts/bench.py", *sys.argv[1:]]),
               "quick": args.quick, "machine": machine(), "load_before": os.getloadavg()}
     work = workload()
-    results = {}
+    results, loads = {}, {}
     for name, measure in (("physics", physics), ("online", online), ("batch", batch),
                           ("python_tick", python_tick), ("rollout", rollout_limit),
                           ("tuning", tuning), ("memory", memory)):
         start = time.perf_counter()
         results[name] = measure(size, work)
-        print(f"{name}: {time.perf_counter() - start:.1f} s, load {os.getloadavg()[0]:.2f}",
+        loads[name] = os.getloadavg()[0]
+        print(f"{name}: {time.perf_counter() - start:.1f} s, load {loads[name]:.2f}",
               file=sys.stderr)
     report["results"] = results
+    report["load_after_each"] = loads  # 1-min load average when each measurement ended
     report["load_after"] = os.getloadavg()
     report["targets"] = targets(results)
     text = markdown(report)

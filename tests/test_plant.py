@@ -11,6 +11,7 @@ import pytest
 from scipy import signal
 
 from pso_mujoco.analytic import LumpedPlant
+from pso_mujoco.control import ControllerConfig, ScalarHybridForceController
 from pso_mujoco.openloop import record, run_open_loop
 from pso_mujoco.params import DEFAULT_DRIVE, OBJECTS, TABLE_I, SimParams
 from pso_mujoco.plant import Plant, contact_force_reference
@@ -137,25 +138,41 @@ def _slope(travel: np.ndarray, force: np.ndarray, low: float, high: float) -> fl
     return float(np.polyfit(travel[window], force[window], 1)[0])
 
 
+def _hold_at(plant: Plant, travel: float, seconds: float = 0.8) -> tuple[float, float]:
+    """Servo the jaw to ``travel`` (m), let it settle, return mean (travel, force)."""
+    servo = ScalarHybridForceController(config=ControllerConfig())
+    servo.force_mode = False
+    servo.position_target = travel
+    servo.reset(plant.rotor_angle)
+    steps = int(round(seconds / plant.timestep))
+    tail = []
+    for k in range(steps):
+        if k % 2 == 0:  # the 1 kHz servo, two physics steps a tick
+            plant.voltage = servo.update(0.0, plant.contact_force, plant.rotor_angle)
+        plant.step()
+        if k >= steps - 40:
+            tail.append((plant.jaw_position, plant.contact_force))
+    return tuple(np.mean(tail, axis=0))
+
+
 @pytest.mark.parametrize("name", SPRING_OBJECTS)
 def test_quasi_static_force_compression_matches_stiffness(name):
-    """Force against jaw travel past first contact: the slope is the declared N/m.
+    """Held squeezes, settled: force against jaw travel past contact has the declared slope.
 
     Jaw travel includes the contact's own compliance, so this checks that the
     jaw–pad contact is stiff as well as the spring.
     """
     obj = OBJECTS[name]
-    # N: short of bottoming out, and of the stall force.
-    target = 0.8 * min(obj.stiffness * obj.max_compression, DEFAULT_DRIVE.stall_force(TABLE_I))
-    # Enough voltage to get there (stall force 1.5 × target), and no more: slow is static.
-    volts_per_newton = TABLE_I.resistance / (DEFAULT_DRIVE.gear * TABLE_I.torque_constant)
-    voltage = min(DEFAULT_DRIVE.supply_voltage, 1.5 * target * volts_per_newton)
+    # Squeezes up to 80 % of the lesser of the spring's travel and the stall force.
+    top = 0.8 * min(obj.max_compression, DEFAULT_DRIVE.stall_force(TABLE_I) / obj.stiffness)
     with Plant.make(object=name, motor="native") as plant:
-        travel, force = _close_slowly(plant, voltage=voltage, until_force=target)
-    assert _slope(travel, force, 1.0, 0.7 * force[-1]) == pytest.approx(obj.stiffness, rel=0.02)
+        points = np.array([_hold_at(plant, CONTACT_TRAVEL + squeeze)
+                           for squeeze in np.linspace(0.1 * top, top, 6)])
+    travel, force = points.T
+    slope, intercept = np.polyfit(travel, force, 1)
+    assert slope == pytest.approx(obj.stiffness, rel=0.02)
     # Contact begins where the geometry says (10 mm of travel).
-    first = travel[np.argmax(force > 0)]
-    assert first == pytest.approx(CONTACT_TRAVEL, abs=2e-4)
+    assert -intercept / slope == pytest.approx(CONTACT_TRAVEL, abs=2e-4)
 
 
 def _hold_in_contact(plant: Plant, force: float) -> float:
@@ -176,21 +193,28 @@ def _hold_in_contact(plant: Plant, force: float) -> float:
 
 @pytest.mark.parametrize("name", SPRING_OBJECTS)
 def test_small_signal_voltage_to_force_matches_transfer_function(name):
+    """A 0.5 V step on top of a 10 N hold, against F(s)/V(s) of the README.
+
+    The response is the difference between the stepped run and a run held at the
+    same voltage from the same state (superposition), so any slow drift of the
+    starting hold cancels.
+    """
     obj = OBJECTS[name]
-    with Plant.make(object=name, motor="callback") as plant:
-        v0 = _hold_in_contact(plant, force=10.0)
-        f0 = plant.contact_force
-        assert f0 == pytest.approx(10.0, rel=0.01)
-        lumped = LumpedPlant(motor=TABLE_I, drive=DEFAULT_DRIVE,
-                             carriage_mass=_carriage_mass(plant), pad_mass=_pad_mass(plant),
-                             stiffness=obj.stiffness, object_damping=obj.damping)
-        dv = 0.5
-        duration = 3.0
-        traj = record(plant, voltage=v0 + dv, duration=duration)
-    t = np.concatenate(([0.0], traj.t - traj.t[0] + plant.timestep))
+    dv, duration = 0.5, 3.0
+    runs = []
+    for step in (0.0, dv):
+        with Plant.make(object=name, motor="callback") as plant:
+            v0 = _hold_in_contact(plant, force=10.0)
+            assert plant.contact_force == pytest.approx(10.0, rel=0.01)
+            runs.append(record(plant, voltage=v0 + step, duration=duration))
+            lumped = LumpedPlant(motor=TABLE_I, drive=DEFAULT_DRIVE,
+                                 carriage_mass=_carriage_mass(plant), pad_mass=_pad_mass(plant),
+                                 stiffness=obj.stiffness, object_damping=obj.damping)
+    held, stepped = runs
+    t = np.concatenate(([0.0], stepped.t - stepped.t[0] + plant.timestep))
     _, response = signal.step(lumped.force_per_voltage(), T=t)
     analytic = dv * response[1:]
-    measured = traj.contact_force - f0
+    measured = stepped.contact_force - held.contact_force
     assert np.max(np.abs(measured - analytic)) <= 0.03 * np.max(np.abs(analytic))
     # No pure integrator: the DC gain is the stall force per volt, N·Km/R.
     assert lumped.stall_force_per_volt() == pytest.approx(

@@ -183,7 +183,7 @@ def _learning_peaks(name: str, *, bang_bang: bool, seed: int) -> list[float]:
     return run.peaks
 
 
-@pytest.mark.parametrize("name", ["nominal", "hard"])
+@pytest.mark.parametrize("name", ["soft", "nominal", "hard"])
 def test_hybrid_learning_stays_under_the_derived_peak_bound(name):
     bound = _peak_bound(name)
     assert bound < 0.2 * LOAD_CELL_RATING_N, "the bound itself is far inside the rating"

@@ -8,8 +8,8 @@
     spring damping    = c (N*s/m)
     spring range      = [-max_compression, 0.002] m: beyond max_compression the
                         object bottoms out on a stiff limit.
-    pad mass          = SPRING_PAD_MASS (kg); c = 2*sqrt(k*m_pad) makes the pad
-                        critically damped, like foam.
+    pad mass          = SPRING_PAD_MASS (kg); c = 2*zeta*sqrt(k*m_pad) with
+                        zeta = SPRING_PAD_DAMPING_RATIO = 2: overdamped, like foam.
   Frame: the origin is the fixed jaw's face; the pad's free face is at
   x = 0.100 m and moves toward -x when squeezed (joint position = -compression).
 -->
@@ -29,7 +29,7 @@
         <joint name="spring" type="slide" axis="1 0 0" range="-0.060 0.002"
                solreflimit="0.002 1" solimplimit="0.99 0.99 0.001"/>
         <!-- Pad, 10 mm thick: its face is at x = 0.100 m at rest. Its mass is set from
-             params.SPRING_PAD_MASS, which also gives the spring damping (ζ = 1). -->
+             params.SPRING_PAD_MASS, which also gives the spring damping. -->
         <geom name="pad" type="box" size="0.005 0.030 0.030" pos="0.095 0 0" mass="0.02"
               contype="2" conaffinity="1" condim="1" group="3" rgba="0.85 0.55 0.2 1"/>
         <site name="spring_end" pos="0.090 0 0" size="0.004" group="5"/>

@@ -1,0 +1,671 @@
+"""Reproduce the paper's claims on its own plant (eq. 4–6) and on the MuJoCo plant.
+
+For each seed and each plant: PSO learning at nominal (Fig. 4), the frozen
+nominal-tuned controller after the environment change 1000 → 200 (Fig. 5), the
+adaptive tuner after the same change (Fig. 6), and 1000 → 5000 as an extra row;
+learning with and without bang-bang (safety); log against linear search space.
+Writes ``reproduction.md`` and its figures into ``--out``.
+
+    python scripts/reproduce_paper.py                         # full run, into docs/
+    python scripts/reproduce_paper.py --quick --out /tmp/rep  # tiny settings, a smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import copy
+import dataclasses
+import math
+import multiprocessing
+import os
+import platform
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pso_mujoco.control import ControllerConfig
+from pso_mujoco.cycle import GripCycle
+from pso_mujoco.paper_plant import (
+    DEFAULT_FORM,
+    OPEN_GAP,
+    PAPER_SUPPLY_VOLTAGE,
+    PaperEvaluator,
+    PaperPlant,
+    paper_controller_config,
+    reversal_peak_force,
+)
+from pso_mujoco.params import DEFAULT_DRIVE, object_params
+from pso_mujoco.plant import Plant
+from pso_mujoco.pso import PSOConfig
+from pso_mujoco.stepcontrol import InStepEvaluator, Trace
+from pso_mujoco.tuner import CycleResult, ImpedanceParams, OnlineTuner, TunerConfig
+
+PLANTS = ("paper", "mujoco")
+CHANGES = ("soft", "hard")  # 1000 → 200 (the paper's change) and 1000 → 5000 (extra)
+#: A relative improvement of the global-best ISE larger than this counts as "found" (Fig. 4).
+FOUND_TOLERANCE = 0.01
+#: |e| within this share of the force command counts as settled (settle time).
+SETTLE_TOLERANCE = 0.05
+#: Supplies tried on the paper's plant to show why it runs at PAPER_SUPPLY_VOLTAGE (V).
+SWEEP_VOLTAGES = (24.0, 12.0, 6.0, 4.0, PAPER_SUPPLY_VOLTAGE, 2.0)
+PAPER_SAYS = {
+    "found": "12th iteration",
+    "nominal": "learning curve (Fig. 4); no number",
+    "frozen": "\"tracking speed is slow\" (Fig. 5)",
+    "adaptive": "\"better ... in terms of fast tracking\" (Fig. 6)",
+    "ratio": "< 1 (Fig. 5 vs 6); no number",
+    "hard": "not in the paper",
+    "peak": "bang-bang \"reduces the damage\" in learning; no number",
+    "error": "as above",
+    "space": "[0.01, 1000] for m, b, k; space not said",
+}
+
+
+@dataclass(frozen=True)
+class Settings:
+    seeds: int = 10
+    iterations: int = 12  # PSO iterations of each learning run (the paper's 12)
+    particles: int = 24  # the paper's 24
+    adapt_iterations: int = 12  # iterations the adaptive tuner keeps learning after a change
+    processes: int = 2
+    out: Path = Path("docs")
+    quick: bool = False
+
+    @property
+    def pso(self) -> PSOConfig:
+        return PSOConfig(particles=self.particles, iterations=self.iterations, log_space=True)
+
+
+@dataclass(frozen=True)
+class Task:
+    plant: str  # "paper" or "mujoco"
+    variant: str  # "main", "direct", "no_bang_bang", "linear", "supply_24"
+    seed: int
+
+
+# --- one plant, one evaluator, one way to change its environment --------------------------
+@dataclass
+class Session:
+    evaluator: object  # a CycleEvaluator
+    change: object  # callable(object name): swap the environment
+    recorder: object  # has record(capacity) -> Trace and a settable .trace
+    cycle: GripCycle
+    controller: ControllerConfig
+
+
+@contextlib.contextmanager
+def session(*, plant: str, rng: np.random.Generator, bang_bang: bool = True,
+            form: str | None = None, supply_voltage: float | None = None) -> Iterator[Session]:
+    """A running plant at nominal with the hybrid controller and grip cycle on it."""
+    if plant == "paper":
+        config = paper_controller_config(form=form or DEFAULT_FORM, bang_bang=bang_bang,
+                                         supply_voltage=supply_voltage or PAPER_SUPPLY_VOLTAGE)
+        paper = PaperPlant.make(stiffness=object_params("nominal").stiffness)
+        evaluator = PaperEvaluator(plant=paper, rng=rng, controller=config)
+        yield Session(evaluator=evaluator,
+                      change=lambda name: paper.set_stiffness(object_params(name).stiffness),
+                      recorder=evaluator, cycle=evaluator.cycle, controller=config)
+        return
+    config = ControllerConfig(form=form or "indirect", bang_bang=bang_bang,
+                              supply_voltage=supply_voltage or DEFAULT_DRIVE.supply_voltage,
+                              gear=DEFAULT_DRIVE.gear)
+    with Plant.make(object="nominal") as mujoco_plant, \
+            InStepEvaluator(plant=mujoco_plant, rng=rng, controller=config) as evaluator:
+        yield Session(evaluator=evaluator, change=mujoco_plant.swap_object,
+                      recorder=evaluator.control, cycle=evaluator.cycle, controller=config)
+
+
+# --- measurements -----------------------------------------------------------------------
+def found_iteration(curve: list[float], *, tolerance: float = FOUND_TOLERANCE) -> int:
+    """1-based iteration of the last improvement of the global best by more than ``tolerance``.
+
+    1 if the best of the first iteration was never bettered by that much.
+    """
+    found = 1
+    for i in range(1, len(curve)):
+        if curve[i] < curve[i - 1] * (1.0 - tolerance):
+            found = i + 1
+    return found
+
+
+def settle_time(trace: Trace, *, cycle: GripCycle, controller: ControllerConfig,
+                tolerance: float = SETTLE_TOLERANCE) -> float:
+    """Seconds from the first entry into the error band until |e| ≤ tolerance·F for good.
+
+    Measured over the hold window (``cycle.hold_time`` from that entry); ``inf`` if the
+    force is still outside the tolerance at the window's end, ``nan`` if it never entered
+    the band.
+    """
+    t, force, command = (trace.column(name) for name in ("t", "force", "command"))
+    error = command - force
+    band = (command > 0) & (error <= controller.error_upper) & (error >= controller.error_lower)
+    if not band.any():
+        return math.nan
+    start = int(np.argmax(band))
+    window = np.flatnonzero((t >= t[start]) & (t < t[start] + cycle.hold_time - 1e-9))
+    outside = np.abs(error[window]) > tolerance * cycle.force_command
+    if not outside.any():
+        return 0.0
+    last = int(window[np.flatnonzero(outside)[-1]])
+    if last == window[-1]:
+        return math.inf
+    return float(t[last + 1] - t[start])
+
+
+def measured_cycle(s: Session, params: ImpedanceParams, *, keep_trace: bool) -> dict:
+    """One grip cycle with ``params``, recorded: its ISE, settle time and (optionally) trace."""
+    capacity = int((s.cycle.open_timeout + s.cycle.close_timeout + s.cycle.hold_time + 2.0)
+                   / s.controller.control_period)
+    trace = s.recorder.record(capacity)
+    result = s.evaluator.run_cycle(params)
+    s.recorder.trace = None
+    out = {"ise": result.cost, "settle": settle_time(trace, cycle=s.cycle,
+                                                     controller=s.controller),
+           "peak": result.peak_force}
+    if keep_trace:
+        command = trace.column("command")
+        on = int(np.argmax(command > 0))  # the force command's step: t = 0 of the plot
+        t = trace.column("t")
+        out["trace"] = {"t": (t[on:] - t[on]).tolist(),
+                        "force": trace.column("force")[on:].tolist()}
+    return out
+
+
+def learn(s: Session, *, rng: np.random.Generator, config: TunerConfig,
+          iterations: int) -> tuple[OnlineTuner, dict]:
+    """``iterations`` of online PSO; the best-ISE curve and the learning's safety figures."""
+    tuner = OnlineTuner(evaluator=s.evaluator, rng=rng, config=config)
+    cycles: list[CycleResult] = []
+    curve = [tuner.step_iteration(on_cycle=cycles.append).best_cost for _ in range(iterations)]
+    return tuner, {
+        "curve": curve,
+        "found": found_iteration(curve),
+        "best_ise": curve[-1],
+        "best": tuner.best.as_tuple() if tuner.best else None,
+        "peak": max(c.peak_force for c in cycles),
+        "max_error": max(c.max_abs_error for c in cycles),
+        "trips": sum(c.tripped for c in cycles),
+        "failures": sum(bool(c.failed) for c in cycles),
+        "cycles": len(cycles),
+    }
+
+
+def adapt(s: Session, tuner: OnlineTuner, best: ImpedanceParams, *, change: str,
+          iterations: int, keep_trace: bool) -> dict:
+    """Change the environment: the frozen ``best`` (Fig. 5), then the tuner going on (Fig. 6)."""
+    # Every change starts from a nominal hold with the nominal-tuned controller. (From the
+    # soft object's 50 mm squeeze, a swap to the hard one would crush it past the force
+    # limit, and the latched trip would keep the drive cut through every later cycle.)
+    s.change("nominal")
+    s.evaluator.run_cycle(best)
+    s.change(change)
+    frozen = measured_cycle(s, best, keep_trace=keep_trace)
+    reports = tuner.run(iterations)
+    if tuner.best is None:  # no finite cost since the memories were cleared
+        adaptive = {"ise": math.inf, "settle": math.inf, "peak": math.nan}
+    else:
+        adaptive = measured_cycle(s, tuner.best, keep_trace=keep_trace)
+    forgot = [i + 1 for i, r in enumerate(reports) if r.forgot]  # 1-based, after the change
+    return {"frozen": frozen, "adaptive": adaptive, "curve": [r.best_cost for r in reports],
+            "forgot_at": forgot[0] if forgot else None,
+            "best": tuner.best.as_tuple() if tuner.best else None,
+            "ratio": adaptive["ise"] / frozen["ise"]}
+
+
+def run_task(task: Task, settings: Settings) -> dict:
+    """One (plant, variant, seed): everything the report needs from it, as plain data."""
+    start = time.perf_counter()
+    rng = np.random.default_rng(task.seed)
+    keep = task.seed == 0  # the traces of seed 0 are plotted
+    pso = settings.pso
+    options: dict = {}
+    if task.variant == "direct":
+        options["form"] = "direct"
+    elif task.variant == "no_bang_bang":
+        options["bang_bang"] = False
+    elif task.variant == "linear":
+        pso = dataclasses.replace(pso, log_space=False)
+    elif task.variant == "supply_24":
+        options["supply_voltage"] = DEFAULT_DRIVE.supply_voltage
+    result: dict = {"task": dataclasses.asdict(task)}
+    with session(plant=task.plant, rng=rng, **options) as s:
+        tuner, result["learning"] = learn(s, rng=rng, config=TunerConfig(pso=pso),
+                                          iterations=settings.iterations)
+        if task.variant in ("main", "direct"):
+            best = tuner.best
+            result["nominal"] = measured_cycle(s, best, keep_trace=keep)
+            snapshot = copy.deepcopy(tuner.swarm)  # each change starts from the nominal swarm
+            result["changes"] = {}
+            for change in CHANGES:
+                tuner.swarm = copy.deepcopy(snapshot)
+                result["changes"][change] = adapt(s, tuner, best, change=change,
+                                                  iterations=settings.adapt_iterations,
+                                                  keep_trace=keep)
+    result["wall"] = time.perf_counter() - start
+    return result
+
+
+def _run_task_star(args: tuple[Task, Settings]) -> dict:
+    return run_task(*args)
+
+
+def tasks_for(settings: Settings) -> list[Task]:
+    """Every task, the longest first (so the pool ends together)."""
+    plan = [("mujoco", "main"), ("mujoco", "no_bang_bang"), ("mujoco", "linear"),
+            ("paper", "main"), ("paper", "direct"), ("paper", "no_bang_bang"),
+            ("paper", "linear"), ("paper", "supply_24")]
+    return [Task(plant=p, variant=v, seed=seed) for p, v in plan
+            for seed in range(settings.seeds)]
+
+
+def run_all(settings: Settings) -> list[dict]:
+    tasks = tasks_for(settings)
+    jobs = [(task, settings) for task in tasks]
+    results, start = [], time.perf_counter()
+
+    def report(result: dict) -> None:
+        results.append(result)
+        task = result["task"]
+        print(f"[{len(results):3d}/{len(tasks)}] {task['plant']:6s} {task['variant']:12s} "
+              f"seed {task['seed']:2d}: {result['wall']:6.1f} s "
+              f"(total {time.perf_counter() - start:6.0f} s)", flush=True)
+
+    if settings.processes <= 1:
+        for job in jobs:
+            report(_run_task_star(job))
+    else:
+        # spawn: each worker imports mujoco afresh (its callbacks are process-global).
+        with multiprocessing.get_context("spawn").Pool(settings.processes) as pool:
+            for result in pool.imap_unordered(_run_task_star, jobs):
+                report(result)
+    return results
+
+
+# --- statistics and formatting -------------------------------------------------------------
+def stats(values) -> dict:
+    v = np.asarray([x for x in values if x is not None and not math.isnan(x)], dtype=float)
+    if v.size == 0:
+        return {"n": 0}
+    # ∞ (a failed cycle, a force that never settled) is a legitimate sample: stand it in by
+    # a huge number so that interpolating between two of them stays ∞, not ∞ − ∞ = nan.
+    big = 1e300
+    q = np.percentile(np.minimum(v, big), [0, 25, 50, 75, 100])
+    q = np.where(q >= big / 10, math.inf, q)
+    return {"n": int(v.size), "min": q[0], "q1": q[1], "median": q[2], "q3": q[3], "max": q[4]}
+
+
+def _num(x: float, digits: int = 3) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "n/a"
+    if math.isinf(x):
+        return "∞"
+    return f"{x:.{digits}g}"
+
+
+def fmt(values, *, digits: int = 3, unit: str = "") -> str:
+    """median (IQR q1–q3, range min–max) over seeds."""
+    s = stats(values)
+    if s["n"] == 0:
+        return "n/a"
+    unit = f" {unit}" if unit else ""
+    if s["n"] == 1:
+        return f"{_num(s['median'], digits)}{unit} (1 seed)"
+    return (f"{_num(s['median'], digits)}{unit} (IQR {_num(s['q1'], digits)}–"
+            f"{_num(s['q3'], digits)}, range {_num(s['min'], digits)}–{_num(s['max'], digits)})")
+
+
+def median(values) -> float:
+    s = stats(values)
+    return s["median"] if s["n"] else math.nan
+
+
+def select(results: list[dict], plant: str, variant: str) -> list[dict]:
+    found = [r for r in results if r["task"]["plant"] == plant and r["task"]["variant"] == variant]
+    return sorted(found, key=lambda r: r["task"]["seed"])
+
+
+# --- the report ---------------------------------------------------------------------------
+def claims(results: list[dict]) -> list[dict]:
+    """The claim rows: for each plant, the numbers and a verdict by a stated rule."""
+    rows = []
+
+    def per_plant(fn) -> dict[str, str]:
+        return {plant: fn(plant) for plant in PLANTS}
+
+    def main(plant):
+        return select(results, plant, "main")
+
+    def change(plant, name, key, field):
+        return [r["changes"][name][key][field] for r in main(plant)]
+
+    def verdict(ok: bool, yes: str = "agrees", no: str = "differs") -> str:
+        return f"**{yes if ok else no}**"
+
+    def found_cell(plant):
+        found = [r["learning"]["found"] for r in main(plant)]
+        return f"{fmt(found, digits=2)}; {verdict(median(found) >= 10)}"
+
+    rows.append(dict(key="found", claim="Fig. 4: iteration at which the best (m, b, k) was "
+                     f"found (last > {FOUND_TOLERANCE:.0%} gain)",
+                     cells=per_plant(found_cell)))
+    rows.append(dict(key="nominal", claim="Fig. 4: best hold ISE at nominal after learning "
+                     "(N²·s); first-iteration best in brackets",
+                     cells=per_plant(lambda p: (
+                         f"{fmt([r['learning']['best_ise'] for r in main(p)])} "
+                         f"[{_num(median([r['learning']['curve'][0] for r in main(p)]))}]"))))
+
+    def frozen_cell(plant, name="soft"):
+        settle = change(plant, name, "frozen", "settle")
+        adaptive = change(plant, name, "adaptive", "settle")
+        slow = median(settle) > 1.5 * median(adaptive)
+        return (f"ISE {fmt(change(plant, name, 'frozen', 'ise'))}; settle "
+                f"{fmt(settle, unit='s')}; at nominal it settled in "
+                f"{_num(median([r['nominal']['settle'] for r in main(plant)]))} s; "
+                f"{verdict(slow, 'slow: agrees', 'not slow: differs')}")
+
+    def adaptive_cell(plant, name="soft"):
+        settle = change(plant, name, "adaptive", "settle")
+        return (f"ISE {fmt(change(plant, name, 'adaptive', 'ise'))}; settle "
+                f"{fmt(settle, unit='s')}; memories cleared at re-tuning iteration "
+                f"{_num(median([r['changes'][name]['forgot_at'] for r in main(plant)]), 2)}")
+
+    def ratio_cell(plant, name="soft"):
+        ratio = [r["changes"][name]["ratio"] for r in main(plant)]
+        return f"{fmt(ratio, digits=2)}; {verdict(median(ratio) <= 2 / 3)}"
+
+    rows.append(dict(key="frozen", claim="Fig. 5: non-adaptive (tuned at nominal, frozen) after "
+                     "K 1000 → 200: hold ISE (N²·s) and settle time", cells=per_plant(frozen_cell)))
+    rows.append(dict(key="adaptive", claim="Fig. 6: adaptive after 1000 → 200, re-tuned: hold "
+                     "ISE (N²·s) and settle time", cells=per_plant(adaptive_cell)))
+    rows.append(dict(key="ratio", claim="Fig. 5/6: ISE adaptive / non-adaptive after 1000 → 200 "
+                     "(agrees if ≤ 2/3)", cells=per_plant(ratio_cell)))
+    rows.append(dict(key="hard", claim="Extra: 1000 → 5000: non-adaptive ISE, adaptive ISE, "
+                     "ratio (N²·s)", cells=per_plant(lambda p: (
+                         f"{_num(median(change(p, 'hard', 'frozen', 'ise')))} → "
+                         f"{_num(median(change(p, 'hard', 'adaptive', 'ise')))}; ratio "
+                         f"{fmt([r['changes']['hard']['ratio'] for r in main(p)], digits=2)}"))))
+
+    def safety_cell(plant, field, unit):
+        on = [r["learning"][field] for r in main(plant)]
+        off = [r["learning"][field] for r in select(results, plant, "no_bang_bang")]
+        trips_on = sum(r["learning"]["trips"] for r in main(plant))
+        trips_off = sum(r["learning"]["trips"] for r in select(results, plant, "no_bang_bang"))
+        ok = median(on) < median(off)
+        return (f"with bang-bang {fmt(on, unit=unit)}, without {fmt(off, unit=unit)}; "
+                f"force-limit trips {trips_on} vs {trips_off}; "
+                f"{verdict(ok, 'bang-bang safer: agrees', 'differs')}")
+
+    rows.append(dict(key="peak", claim="Learning safety: peak force over all learning cycles",
+                     cells=per_plant(lambda p: safety_cell(p, "peak", "N"))))
+    rows.append(dict(key="error", claim="Learning safety: max \\|error\\| over all learning cycles",
+                     cells=per_plant(lambda p: safety_cell(p, "max_error", "N"))))
+    rows.append(dict(key="space", claim="Search space: best ISE after the learning, log vs "
+                     "linear (N²·s)", cells=per_plant(lambda p: (
+                         f"log {fmt([r['learning']['best_ise'] for r in main(p)])}; linear "
+                         f"{fmt([r['learning']['best_ise'] for r in select(results, p, 'linear')])}"
+                     ))))
+    for row in rows:
+        row["paper"] = PAPER_SAYS[row["key"]]
+    return rows
+
+
+def choices_table(results: list[dict]) -> list[tuple[str, str, str]]:
+    """Paper plant only: controller form and supply voltage, measured."""
+    rows = []
+    for variant, label in (("main", f"{DEFAULT_FORM} form (default), {PAPER_SUPPLY_VOLTAGE:g} V"),
+                           ("direct", f"direct form, {PAPER_SUPPLY_VOLTAGE:g} V")):
+        runs = select(results, "paper", variant)
+        soft = [r["changes"]["soft"] for r in runs]
+        rows.append((label, fmt([r["learning"]["best_ise"] for r in runs]),
+                     f"non-adaptive {_num(median([c['frozen']['ise'] for c in soft]))} → "
+                     f"adaptive {_num(median([c['adaptive']['ise'] for c in soft]))}, ratio "
+                     f"{fmt([c['ratio'] for c in soft], digits=2)}"))
+    runs = select(results, "paper", "supply_24")
+    rows.append((f"{DEFAULT_FORM} form, {DEFAULT_DRIVE.supply_voltage:g} V (the MuJoCo supply)",
+                 f"{fmt([r['learning']['best_ise'] for r in runs])}",
+                 f"found at iteration {fmt([r['learning']['found'] for r in runs], digits=2)}; "
+                 f"peak force in learning {fmt([r['learning']['peak'] for r in runs], unit='N')}"))
+    return rows
+
+
+def plot(results: list[dict], out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = []
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=False)
+    for ax, plant in zip(axes, PLANTS, strict=True):
+        variants = [("main", "log space, bang-bang (default)"), ("linear", "linear space"),
+                    ("no_bang_bang", "no bang-bang")]
+        if plant == "paper":
+            variants.append(("direct", "direct form"))
+        for variant, label in variants:
+            curves = np.array([r["learning"]["curve"] for r in select(results, plant, variant)])
+            if curves.size == 0:
+                continue
+            curves = np.where(np.isfinite(curves), curves, np.nan)
+            x = np.arange(1, curves.shape[1] + 1)
+            q1, med, q3 = np.nanpercentile(curves, [25, 50, 75], axis=0)
+            (line,) = ax.plot(x, med, marker="o", ms=3, label=label)
+            ax.fill_between(x, q1, q3, color=line.get_color(), alpha=0.2)
+        ax.set_yscale("log")
+        ax.set_xlabel("PSO iteration")
+        ax.set_ylabel("global-best hold ISE (N²·s)")
+        ax.set_title({"paper": "paper's plant (eq. 6)", "mujoco": "MuJoCo plant"}[plant])
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Fig. 4 analogue: learning at nominal, median and IQR over seeds")
+    fig.tight_layout()
+    fig.savefig(out / "reproduction_learning.png", dpi=110)
+    plt.close(fig)
+    names.append("reproduction_learning.png")
+
+    panels = [("paper", "soft"), ("mujoco", "soft"), ("mujoco", "hard")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(15, 4))
+    for ax, (plant, change) in zip(axes, panels, strict=True):
+        runs = [r for r in select(results, plant, "main") if "trace" in r["nominal"]]
+        if not runs:
+            continue
+        r = runs[0]
+        k_change = object_params(change).stiffness
+        for label, record in (("tuned at 1000, at 1000", r["nominal"]),
+                              (f"non-adaptive at {k_change:g} (Fig. 5)",
+                               r["changes"][change]["frozen"]),
+                              (f"adaptive at {k_change:g}, re-tuned (Fig. 6)",
+                               r["changes"][change]["adaptive"])):
+            ax.plot(record["trace"]["t"], record["trace"]["force"], label=label, lw=1.2)
+        command = GripCycle().force_command
+        ax.axhline(command, color="k", ls="--", lw=0.8)
+        ax.axhspan(command - 2.0, command + 2.0, color="0.9", zorder=0)
+        ax.set_xlim(0, 1.2)
+        ax.set_xlabel("time from the force command (s)")
+        ax.set_ylabel("contact force (N)")
+        ax.set_title(f"{ {'paper': 'paper plant', 'mujoco': 'MuJoCo plant'}[plant]}: "
+                     f"1000 → {k_change:g}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Fig. 5/6 analogue: one grip cycle each, seed 0 (grey: the ±2 N band)")
+    fig.tight_layout()
+    fig.savefig(out / "reproduction_traces.png", dpi=110)
+    plt.close(fig)
+    names.append("reproduction_traces.png")
+    return names
+
+
+TEMPLATE = """# Reproduction of the paper's claims
+
+Generated by `scripts/reproduce_paper.py` ({mode}); do not edit by hand.
+Settings: {seeds} seeds, {particles} particles × {iterations} iterations of learning, then
+{adapt} iterations of re-tuning after each change; wall time {wall:.0f} s on {processes}
+process(es) ({machine}).
+
+Every number is the **median (IQR, range) over the seeds**. The cost is the hold-phase ISE
+∫e² dt (N²·s) of one grip cycle: the {hold:g} s after the force first enters the ±2 N band
+(see `pso_mujoco/cycle.py`). *Found at iteration*: the last iteration in which the
+global-best ISE improved by more than {found_tol:.0%}. *Settle time*: from the first entry
+into the band until |e| ≤ {settle_tol:.0%} of the {command:g} N command for the rest of the
+hold (∞: still outside at its end). The non-adaptive controller is the nominal-tuned best
+frozen; the adaptive one is the same tuner going on for {adapt} iterations after the change
+(it re-runs its best, and clears the swarm's memories when that is more than 25 % worse);
+both are measured on one fresh cycle on the changed plant.
+
+| claim | paper | ours on the paper's plant | ours on the MuJoCo plant |
+|---|---|---|---|
+{claim_rows}
+
+![learning curves](reproduction_learning.png)
+
+![force traces](reproduction_traces.png)
+
+## Choices on the paper's plant, measured
+
+| setting | best ISE at nominal (N²·s) | after 1000 → 200 / learning |
+|---|---|---|
+{choice_rows}
+
+Full reverse at band entry, from full closing speed at K1 = 1000 (`reversal_peak_force`):
+peak force {sweep}. The band's far edge is 12 N: {supply:g} V is the largest whole volt that
+stays inside it.
+
+## Where we differ from the paper, and why
+
+* **Units and supply of the paper's plant.** Eq. (5) multiplies the *rotor angle* θ (rad) by
+  K1 = 1000 "N/m", so K1 is N/rad: 125× stiffer, at the rotor, than the MuJoCo plant's
+  1000 N/m at the jaw (50 mm lead, 125.7 rad/m). The paper gives no supply voltage; at the
+  MuJoCo plant's 24 V the force on eq. (6) rises 4.8 N per control tick, the bang-bang jumps
+  the ±2 N band and the learning has little to act on (the table above). We run the paper's
+  plant at {supply:g} V and open it {gap:.3f} rad before the contact (crossed at that
+  voltage in the MuJoCo plant's 107 ms gap time). F = K1·max(θ, 0) is our addition: the
+  paper's linear spring would pull.
+* **The "B R + Kb" denominator.** The paper's 0.5 is kept on its plant
+  (`paper_denominator=True`); the dimensionally right B R + Km Kb = 0.41 is what the MuJoCo
+  plant has. 0.5 is the exact model of a motor with Kb = 1 V·s/rad.
+* **The spring's reaction.** On eq. (6) the force does not act back on the motor, so V → θ
+  stays a pure integrator and a K1 change only rescales the loop gain: a controller tuned at
+  1000 becomes five times slower at 200 — the paper's Fig. 5 — and re-tuning the damping
+  b ∝ K1 restores it (Fig. 6). On the MuJoCo plant the object pushes the screw back and
+  the motor stalls at 151 N: the integrator is gone, and the jaw's 46.6 mm/s no-load speed
+  caps how fast the soft (200 N/m) object's force can build, so every good controller is
+  speed-limited there and re-tuning has little to gain; the change that matters on the
+  physical plant is the other way, to the hard object (5000 N/m, extra row).
+* **Controller form.** Our default on both plants is the indirect form (an admittance on
+  the force error feeding a position servo: the paper's Sec. I, force loop outside,
+  position loop inside). The direct reading of eq. (2), u = m ë + b ė + k e in volts,
+  also runs on the paper's plant (table above); in the paper's box m ≥ 0.01 V·s²/N, and
+  m·ë of a sampled force saturates the drive, so its best settings are relays at the
+  k = 1000 bound, with nothing to re-tune.
+* **"Velocity divisor" = 2.** We read it as the velocity clamp |v| ≤ (upper − lower)/2 per
+  dimension (`pso_mujoco/pso.py`). By default the swarm flies in log10(m, b, k): the box
+  spans five decades; the linear row measures the paper's box searched linearly.
+* **The cost.** The paper's fitness is 1/(w1 ∫e² dt) over an unstated window; ours is the
+  ISE of the hold phase of one grip cycle (the close phase is full-voltage bang-bang for
+  every particle). Online, each particle is one cycle on one running plant.
+
+## Regenerate
+
+    .venv/bin/python scripts/reproduce_paper.py            # this file and its figures
+    .venv/bin/python scripts/reproduce_paper.py --quick --out /tmp/reproduction  # smoke run
+    .venv/bin/python -m pytest tests/test_paper_plant.py tests/test_reproduction.py
+
+Flags: `--seeds N` (default 10), `--iterations`, `--particles`, `--adapt-iterations`,
+`--processes` (default 2), `--quick`, `--out DIR` (default `docs/`).
+
+## Per seed
+
+| plant | seed | found at | best ISE | best (m, b, k) | at 200: frozen → adaptive | at 5000 |
+|---|---|---|---|---|---|---|
+{seed_rows}
+"""
+
+
+def seed_rows(results: list[dict]) -> str:
+    lines = []
+    for plant in PLANTS:
+        for r in select(results, plant, "main"):
+            learning, ch = r["learning"], r["changes"]
+            best = ", ".join(_num(x) for x in learning["best"])
+            lines.append(
+                f"| {plant} | {r['task']['seed']} | {learning['found']} | "
+                f"{_num(learning['best_ise'])} | {best} | {_num(ch['soft']['frozen']['ise'])} → "
+                f"{_num(ch['soft']['adaptive']['ise'])} | {_num(ch['hard']['frozen']['ise'])} → "
+                f"{_num(ch['hard']['adaptive']['ise'])} |")
+    return "\n".join(lines)
+
+
+def write_report(results: list[dict], settings: Settings, wall: float) -> Path:
+    out = settings.out
+    out.mkdir(parents=True, exist_ok=True)
+    plot(results, out)
+    rows = claims(results)
+    claim_rows = "\n".join(f"| {r['claim']} | {r['paper']} | {r['cells']['paper']} | "
+                           f"{r['cells']['mujoco']} |" for r in rows)
+    choice_rows = "\n".join(f"| {a} | {b} | {c} |" for a, b, c in choices_table(results))
+    sweep = ", ".join(f"{v:g} V: {reversal_peak_force(voltage=v):.1f} N" for v in SWEEP_VOLTAGES)
+    cycle = GripCycle()
+    text = TEMPLATE.format(
+        mode="--quick" if settings.quick else "full run", seeds=settings.seeds,
+        particles=settings.particles, iterations=settings.iterations,
+        adapt=settings.adapt_iterations, wall=wall, processes=settings.processes,
+        machine=f"{platform.machine()}, {os.cpu_count()} CPUs", hold=cycle.hold_time,
+        found_tol=FOUND_TOLERANCE, settle_tol=SETTLE_TOLERANCE, command=cycle.force_command,
+        claim_rows=claim_rows, choice_rows=choice_rows, sweep=sweep,
+        supply=PAPER_SUPPLY_VOLTAGE, gap=OPEN_GAP, seed_rows=seed_rows(results))
+    path = out / "reproduction.md"
+    path.write_text(text)
+    return path
+
+
+# --- command line ---------------------------------------------------------------------------
+def _positive_int(value: str) -> int:
+    try:
+        number = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value!r}") from None
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {number}")
+    return number
+
+
+def parse(argv: list[str] | None) -> Settings:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog="\n".join(__doc__.splitlines()[1:]))
+    parser.add_argument("--seeds", type=_positive_int, help="seeds per experiment (10)")
+    parser.add_argument("--iterations", type=_positive_int, help="PSO iterations (12)")
+    parser.add_argument("--particles", type=_positive_int, help="swarm size (24)")
+    parser.add_argument("--adapt-iterations", type=_positive_int,
+                        help="re-tuning iterations after each change (12)")
+    parser.add_argument("--processes", type=_positive_int, help="worker processes (2)")
+    parser.add_argument("--quick", action="store_true",
+                        help="tiny settings (1 seed, 3 particles, 2 iterations): a smoke run")
+    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent.parent
+                        / "docs", help="folder for reproduction.md and its figures (docs/)")
+    args = parser.parse_args(argv)
+    base = (Settings(seeds=1, iterations=2, particles=3, adapt_iterations=1, processes=1)
+            if args.quick else Settings())
+    given = {name: getattr(args, name) for name in ("seeds", "iterations", "particles",
+                                                    "adapt_iterations", "processes")}
+    return dataclasses.replace(base, out=args.out, quick=args.quick,
+                               **{k: v for k, v in given.items() if v is not None})
+
+
+def main(argv: list[str] | None = None) -> Path:
+    settings = parse(argv)
+    print(f"reproduce_paper: {settings}", flush=True)
+    start = time.perf_counter()
+    results = run_all(settings)
+    wall = time.perf_counter() - start
+    path = write_report(results, settings, wall)
+    print(f"wrote {path} ({wall:.0f} s)", flush=True)
+    return path
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

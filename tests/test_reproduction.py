@@ -1,0 +1,117 @@
+"""The reproduction script runs end to end at tiny settings and fills every claim row."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pso_mujoco.cycle import GripCycle
+from pso_mujoco.paper_plant import paper_controller_config
+from pso_mujoco.stepcontrol import Trace
+
+SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "reproduce_paper.py"
+
+
+@pytest.fixture(scope="module")
+def script():
+    spec = importlib.util.spec_from_file_location("reproduce_paper", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses resolve annotations through sys.modules
+    try:
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        sys.modules.pop(spec.name, None)
+
+
+@pytest.fixture(scope="module")
+def report(script, tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduction")
+    path = script.main(["--quick", "--out", str(out), "--processes", "1"])
+    return path
+
+
+def _claim_rows(text: str) -> list[list[str]]:
+    """The cells of the claim table (the first table of the report)."""
+    lines = text.splitlines()
+    start = lines.index("| claim | paper | ours on the paper's plant | ours on the MuJoCo plant |")
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+        rows.append(cells)
+    return rows
+
+
+def test_every_claim_row_gets_a_number_on_both_plants(script, report):
+    rows = _claim_rows(report.read_text())
+    expected = {"Fig. 4", "Fig. 5", "Fig. 6", "Fig. 5/6", "Extra", "Learning safety",
+                "Search space"}
+    assert {row[0].split(":")[0] for row in rows} == expected
+    assert len(rows) == len(script.PAPER_SAYS)
+    number = re.compile(r"\d")
+    for claim, paper, ours_paper, ours_mujoco in rows:
+        assert paper, claim
+        for cell in (ours_paper, ours_mujoco):
+            assert number.search(cell), (claim, cell)
+            assert "n/a" not in cell, (claim, cell)
+
+
+def test_the_report_has_its_figures_and_the_commands(report):
+    text = report.read_text()
+    for name in ("reproduction_learning.png", "reproduction_traces.png"):
+        assert f"({name})" in text
+        figure = report.parent / name
+        assert figure.stat().st_size > 10_000, f"{name} looks empty"
+    assert "scripts/reproduce_paper.py --quick" in text
+    assert "(--quick)" in text, "a smoke run says it is one"
+
+
+def test_found_iteration_is_the_last_gain_above_the_tolerance(script):
+    assert script.found_iteration([1.0, 0.5, 0.499, 0.3, 0.2999]) == 4
+    assert script.found_iteration([1.0, 1.0, 1.0]) == 1
+    assert script.found_iteration([math.inf, 2.0, 1.0]) == 3
+
+
+def _trace(error: np.ndarray, *, command: float, h: float) -> Trace:
+    trace = Trace(len(error))
+    for i, e in enumerate(error):
+        trace.append(i * h, command - e, command, 0.0, 0.0, 0.0)
+    return trace
+
+
+def test_settle_time_counts_from_band_entry_to_the_last_excursion(script):
+    cycle, controller = GripCycle(), paper_controller_config()
+    h, command = 1e-3, cycle.force_command
+    # 10 ticks outside the band, then inside with |e| = 1 N (above 5 %) for 200 ticks, then 0.
+    error = np.r_[np.full(10, 10.0), np.full(200, 1.0), np.zeros(2000)]
+    settle = script.settle_time(_trace(error, command=command, h=h), cycle=cycle,
+                                controller=controller)
+    assert settle == pytest.approx(200 * h)
+    never = np.r_[np.full(10, 10.0), np.full(2000, 1.0)]
+    assert script.settle_time(_trace(never, command=command, h=h), cycle=cycle,
+                              controller=controller) == math.inf
+    outside = np.full(100, 10.0)
+    assert math.isnan(script.settle_time(_trace(outside, command=command, h=h), cycle=cycle,
+                                         controller=controller))
+
+
+def test_statistics_keep_infinite_samples(script):
+    s = script.stats([1.0, 2.0, math.inf, math.inf])
+    assert s["median"] == math.inf and s["q1"] == pytest.approx(1.75) and s["min"] == 1.0
+    assert script.fmt([1.0, 2.0, 3.0]) == "2 (IQR 1.5–2.5, range 1–3)"
+
+
+def test_flags_are_validated(script):
+    with pytest.raises(SystemExit):
+        script.parse(["--seeds", "0"])
+    settings = script.parse(["--quick", "--seeds", "3"])
+    assert (settings.seeds, settings.particles, settings.quick) == (3, 3, True)
+    assert script.parse([]).seeds == 10
