@@ -286,7 +286,7 @@ class _Lanes:
     def __init__(self, model: mujoco.MjModel, *, n: int, threads: int, layout: _Layout,
                  config: ControllerConfig, cycle: GripCycle, spring: int) -> None:
         self.n = n
-        self.batch = mjbatch.Batch(model, n, threads)
+        self.batch = mjbatch.Batch(model, n, min(threads, n))  # no idle threads to wake
         self.controller = HybridForceController(config=config, n=n)
         self.runner = GripCycleRunner(cycle=cycle, controller=self.controller)
         batch = self.batch
@@ -396,12 +396,12 @@ class BatchEvaluator:
 
     def run_cycle(self, params: ImpedanceParams, *,
                   object: str | ObjectParams | None = None) -> CycleResult:
-        """One grip cycle from the open state (a batch of one)."""
+        """One grip cycle from the start state (a batch of one)."""
         return self.run_cycles([params], objects=None if object is None else [object])[0]
 
     def run_cycles(self, params: Sequence[ImpedanceParams], *,
                    objects: Sequence[str | ObjectParams] | None = None) -> list[CycleResult]:
-        """One grip cycle per entry of ``params``, all at once, each from the open state.
+        """One grip cycle per entry of ``params``, all at once, each from the start state.
 
         ``objects`` (spring objects, one per entry) gives each simulation its own
         object; by default all grip the evaluator's object.
@@ -471,7 +471,7 @@ class BatchEvaluator:
 
     # --- the hot loop --------------------------------------------------------------------
     def _begin(self, lanes: _Lanes, params: list[ImpedanceParams]) -> Sensors | None:
-        """Every simulation to the open state, the controller reset, the cycle started."""
+        """Every simulation and the controller to the start state; the cycles started."""
         batch, controller = lanes.batch, lanes.controller
         batch.state[:] = self.start.physics
         try:
@@ -534,7 +534,7 @@ class BatchEvaluator:
                  warnings_before: np.ndarray, errors: dict[int, str]) -> list[CycleResult]:
         unfinished = ~lanes.captured
         if unfinished.any():  # out of ticks: measure them as they stand
-            lanes.capture(unfinished.copy())
+            lanes.capture(unfinished)
         finite = np.all(np.isfinite(lanes.batch.state), axis=1)
         warned = _warning_counts(lanes.batch.warning) > warnings_before
         values = lanes.results

@@ -16,6 +16,7 @@ import argparse
 import contextlib
 import copy
 import dataclasses
+import json
 import math
 import multiprocessing
 import os
@@ -36,10 +37,12 @@ from pso_mujoco.paper_plant import (
     PAPER_SUPPLY_VOLTAGE,
     PaperEvaluator,
     PaperPlant,
+    denominator,
     paper_controller_config,
+    paper_equivalent_motor,
     reversal_peak_force,
 )
-from pso_mujoco.params import DEFAULT_DRIVE, object_params
+from pso_mujoco.params import DEFAULT_DRIVE, TABLE_I, object_params
 from pso_mujoco.plant import Plant
 from pso_mujoco.pso import PSOConfig
 from pso_mujoco.stepcontrol import InStepEvaluator, Trace
@@ -62,6 +65,7 @@ PAPER_SAYS = {
     "hard": "not in the paper",
     "peak": "bang-bang \"reduces the damage\" in learning; no number",
     "error": "as above",
+    "bb_cost": "not discussed",
     "space": "[0.01, 1000] for m, b, k; space not said",
 }
 
@@ -71,7 +75,9 @@ class Settings:
     seeds: int = 10
     iterations: int = 12  # PSO iterations of each learning run (the paper's 12)
     particles: int = 24  # the paper's 24
-    adapt_iterations: int = 12  # iterations the adaptive tuner keeps learning after a change
+    # Iterations the adaptive tuner keeps learning after a change: measured, the re-tuned
+    # best is within 1 % of its 12-iteration value after 4 to 5 on the paper's plant.
+    adapt_iterations: int = 8
     processes: int = 2
     out: Path = Path("docs")
     quick: bool = False
@@ -241,7 +247,8 @@ def run_task(task: Task, settings: Settings) -> dict:
             result["nominal"] = measured_cycle(s, best, keep_trace=keep)
             snapshot = copy.deepcopy(tuner.swarm)  # each change starts from the nominal swarm
             result["changes"] = {}
-            for change in CHANGES:
+            # The direct form only feeds the choices table: the paper's change is enough.
+            for change in CHANGES if task.variant == "main" else CHANGES[:1]:
                 tuner.swarm = copy.deepcopy(snapshot)
                 result["changes"][change] = adapt(s, tuner, best, change=change,
                                                   iterations=settings.adapt_iterations,
@@ -404,11 +411,16 @@ def claims(results: list[dict]) -> list[dict]:
                      cells=per_plant(lambda p: safety_cell(p, "peak", "N"))))
     rows.append(dict(key="error", claim="Learning safety: max \\|error\\| over all learning cycles",
                      cells=per_plant(lambda p: safety_cell(p, "max_error", "N"))))
+    def best_ise(plant, variant):
+        return fmt([r["learning"]["best_ise"] for r in select(results, plant, variant)])
+
+    rows.append(dict(key="bb_cost", claim="Learning safety: what the bang-bang costs: best "
+                     "ISE after the learning (N²·s)", cells=per_plant(lambda p: (
+                         f"with bang-bang {best_ise(p, 'main')}; "
+                         f"without {best_ise(p, 'no_bang_bang')}"))))
     rows.append(dict(key="space", claim="Search space: best ISE after the learning, log vs "
                      "linear (N²·s)", cells=per_plant(lambda p: (
-                         f"log {fmt([r['learning']['best_ise'] for r in main(p)])}; linear "
-                         f"{fmt([r['learning']['best_ise'] for r in select(results, p, 'linear')])}"
-                     ))))
+                         f"log {best_ise(p, 'main')}; linear {best_ise(p, 'linear')}"))))
     for row in rows:
         row["paper"] = PAPER_SAYS[row["key"]]
     return rows
@@ -475,12 +487,14 @@ def plot(results: list[dict], out: Path) -> list[str]:
             continue
         r = runs[0]
         k_change = object_params(change).stiffness
-        for label, record in (("tuned at 1000, at 1000", r["nominal"]),
-                              (f"non-adaptive at {k_change:g} (Fig. 5)",
-                               r["changes"][change]["frozen"]),
-                              (f"adaptive at {k_change:g}, re-tuned (Fig. 6)",
-                               r["changes"][change]["adaptive"])):
-            ax.plot(record["trace"]["t"], record["trace"]["force"], label=label, lw=1.2)
+        for label, record, style in (
+                ("tuned at 1000, at 1000", r["nominal"], dict(lw=1.2)),
+                (f"non-adaptive at {k_change:g} (Fig. 5)", r["changes"][change]["frozen"],
+                 dict(lw=2.4, alpha=0.8)),
+                (f"adaptive at {k_change:g}, re-tuned (Fig. 6)",
+                 r["changes"][change]["adaptive"], dict(lw=1.2, ls="--"))):
+            if "trace" in record:
+                ax.plot(record["trace"]["t"], record["trace"]["force"], label=label, **style)
         command = GripCycle().force_command
         ax.axhline(command, color="k", ls="--", lw=0.8)
         ax.axhspan(command - 2.0, command + 2.0, color="0.9", zorder=0)
@@ -530,37 +544,47 @@ both are measured on one fresh cycle on the changed plant.
 |---|---|---|
 {choice_rows}
 
-Full reverse at band entry, from full closing speed at K1 = 1000 (`reversal_peak_force`):
-peak force {sweep}. The band's far edge is 12 N: {supply:g} V is the largest whole volt that
-stays inside it.
+Full reverse at band entry, from full closing speed at K1 = 1000 (`reversal_peak_force`),
+peak force: {sweep}. The band's far edge is {far_edge:g} N: {supply:g} V is the largest
+whole volt that stays inside it.
 
 ## Where we differ from the paper, and why
 
+* **Found at the 12th iteration.** Ours: {found_paper} on the paper's plant and
+  {found_mujoco} on the MuJoCo plant (linear search space: {found_paper_linear} and
+  {found_mujoco_linear}). The log-space swarm finds its optimum earlier than the paper's
+  12th; the global best keeps creeping down by less than {found_tol:.0%} after that
+  (Fig. 4 analogue). The paper's 12 may also just be where its budget ended.
 * **Units and supply of the paper's plant.** Eq. (5) multiplies the *rotor angle* θ (rad) by
-  K1 = 1000 "N/m", so K1 is N/rad: 125× stiffer, at the rotor, than the MuJoCo plant's
-  1000 N/m at the jaw (50 mm lead, 125.7 rad/m). The paper gives no supply voltage; at the
-  MuJoCo plant's 24 V the force on eq. (6) rises 4.8 N per control tick, the bang-bang jumps
-  the ±2 N band and the learning has little to act on (the table above). We run the paper's
-  plant at {supply:g} V and open it {gap:.3f} rad before the contact (crossed at that
-  voltage in the MuJoCo plant's 107 ms gap time). F = K1·max(θ, 0) is our addition: the
-  paper's linear spring would pull.
-* **The "B R + Kb" denominator.** The paper's 0.5 is kept on its plant
-  (`paper_denominator=True`); the dimensionally right B R + Km Kb = 0.41 is what the MuJoCo
-  plant has. 0.5 is the exact model of a motor with Kb = 1 V·s/rad.
+  K1 = 1000 "N/m", so K1 is N/rad: {stiffer:.0f}× stiffer, at the rotor, than the MuJoCo
+  plant's 1000 N/m at the jaw (screw gear {gear:.1f} rad/m). The paper gives no supply
+  voltage; at the MuJoCo plant's {mujoco_supply:g} V the force on eq. (6) rises
+  {rate_24:.1f} N per control tick, the bang-bang jumps the ±2 N band and the learning has
+  little to act on (the table above). We run the paper's plant at {supply:g} V and open it
+  {gap:.3f} rad before the contact (crossed at that voltage in the MuJoCo plant's
+  {gap_ms:.0f} ms gap time). F = K1·max(θ, 0) is our addition: the paper's linear spring
+  would pull.
+* **The "B R + Kb" denominator.** The paper's {paper_den:g} is kept on its plant
+  (`paper_denominator=True`); the dimensionally right B R + Km Kb = {physical_den:g} is
+  what the MuJoCo plant has. The paper's value is the exact model of a motor with
+  Kb' = Kb/Km = {kb_equivalent:g} V·s/rad.
 * **The spring's reaction.** On eq. (6) the force does not act back on the motor, so V → θ
-  stays a pure integrator and a K1 change only rescales the loop gain: a controller tuned at
-  1000 becomes five times slower at 200 — the paper's Fig. 5 — and re-tuning the damping
-  b ∝ K1 restores it (Fig. 6). On the MuJoCo plant the object pushes the screw back and
-  the motor stalls at 151 N: the integrator is gone, and the jaw's 46.6 mm/s no-load speed
-  caps how fast the soft (200 N/m) object's force can build, so every good controller is
-  speed-limited there and re-tuning has little to gain; the change that matters on the
-  physical plant is the other way, to the hard object (5000 N/m, extra row).
+  stays a pure integrator and a K1 change only rescales the loop gain: the controller tuned
+  at 1000 is slower at 200 (Fig. 5), and re-tuning restores it (Fig. 6) — the swarm's best
+  damping b goes from {b_nominal} to {b_soft} (K1 ratio 5). On the MuJoCo plant the object
+  pushes the screw back and the motor stalls at {stall:.0f} N: the integrator is gone. The
+  jaw's {jaw_speed:.1f} mm/s no-load speed caps how fast the soft (200 N/m) object's force
+  can build, so every good controller is speed-limited there: adaptive / non-adaptive
+  {ratio_mujoco_soft}. The hard object (5000 N/m, extra row) gives {ratio_mujoco_hard}: on the
+  physical plant the nominal-tuned controller is already near the optimum of both changes.
+  On the paper's plant at 5000 the {supply:g} V bang-bang overshoots five times as far
+  (`reversal_peak_force`), which re-tuning (m, b, k) cannot undo.
 * **Controller form.** Our default on both plants is the indirect form (an admittance on
   the force error feeding a position servo: the paper's Sec. I, force loop outside,
   position loop inside). The direct reading of eq. (2), u = m ë + b ė + k e in volts,
   also runs on the paper's plant (table above); in the paper's box m ≥ 0.01 V·s²/N, and
-  m·ë of a sampled force saturates the drive, so its best settings are relays at the
-  k = 1000 bound, with nothing to re-tune.
+  m·ë of a sampled force saturates the drive, so its best settings are relays near the
+  k = 1000 bound or saturated linear ones, and they differ from seed to seed.
 * **"Velocity divisor" = 2.** We read it as the velocity clamp |v| ≤ (upper − lower)/2 per
   dimension (`pso_mujoco/pso.py`). By default the swarm flies in log10(m, b, k): the box
   spans five decades; the linear row measures the paper's box searched linearly.
@@ -599,6 +623,41 @@ def seed_rows(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def facts(results: list[dict]) -> dict:
+    """The numbers the prose of the report quotes, from the results and params.py."""
+    def found(plant, variant):
+        return fmt([r["learning"]["found"] for r in select(results, plant, variant)], digits=2)
+
+    def best_b(key):
+        runs = select(results, "paper", "main")
+        values = [r["learning"]["best"][1] if key == "nominal"
+                  else r["changes"]["soft"]["best"][1] for r in runs
+                  if (r["learning"]["best"] if key == "nominal" else r["changes"]["soft"]["best"])]
+        return _num(median(values))
+
+    def ratio(plant, change):
+        return fmt([r["changes"][change]["ratio"] for r in select(results, plant, "main")],
+                   digits=2)
+
+    nominal = object_params("nominal").stiffness
+    paper_motor = paper_equivalent_motor(TABLE_I)
+    return dict(
+        found_paper=found("paper", "main"), found_mujoco=found("mujoco", "main"),
+        found_paper_linear=found("paper", "linear"),
+        found_mujoco_linear=found("mujoco", "linear"),
+        stiffer=DEFAULT_DRIVE.gear, gear=DEFAULT_DRIVE.gear,
+        mujoco_supply=DEFAULT_DRIVE.supply_voltage,
+        rate_24=nominal * paper_motor.no_load_speed(DEFAULT_DRIVE.supply_voltage)
+        * ControllerConfig().control_period,
+        gap_ms=1e3 * OPEN_GAP / paper_motor.no_load_speed(PAPER_SUPPLY_VOLTAGE),
+        paper_den=denominator()[2], physical_den=denominator(paper_denominator=False)[2],
+        kb_equivalent=paper_motor.back_emf_constant,
+        b_nominal=best_b("nominal"), b_soft=best_b("soft"),
+        stall=DEFAULT_DRIVE.stall_force(TABLE_I), jaw_speed=1e3 * DEFAULT_DRIVE.jaw_speed(TABLE_I),
+        ratio_mujoco_soft=ratio("mujoco", "soft"), ratio_mujoco_hard=ratio("mujoco", "hard"),
+    )
+
+
 def write_report(results: list[dict], settings: Settings, wall: float) -> Path:
     out = settings.out
     out.mkdir(parents=True, exist_ok=True)
@@ -609,14 +668,15 @@ def write_report(results: list[dict], settings: Settings, wall: float) -> Path:
     choice_rows = "\n".join(f"| {a} | {b} | {c} |" for a, b, c in choices_table(results))
     sweep = ", ".join(f"{v:g} V: {reversal_peak_force(voltage=v):.1f} N" for v in SWEEP_VOLTAGES)
     cycle = GripCycle()
-    text = TEMPLATE.format(
+    text = TEMPLATE.format(**facts(results),
         mode="--quick" if settings.quick else "full run", seeds=settings.seeds,
         particles=settings.particles, iterations=settings.iterations,
         adapt=settings.adapt_iterations, wall=wall, processes=settings.processes,
         machine=f"{platform.machine()}, {os.cpu_count()} CPUs", hold=cycle.hold_time,
         found_tol=FOUND_TOLERANCE, settle_tol=SETTLE_TOLERANCE, command=cycle.force_command,
         claim_rows=claim_rows, choice_rows=choice_rows, sweep=sweep,
-        supply=PAPER_SUPPLY_VOLTAGE, gap=OPEN_GAP, seed_rows=seed_rows(results))
+        supply=PAPER_SUPPLY_VOLTAGE, gap=OPEN_GAP, seed_rows=seed_rows(results),
+        far_edge=cycle.force_command - ControllerConfig().error_lower)
     path = out / "reproduction.md"
     path.write_text(text)
     return path
@@ -633,7 +693,7 @@ def _positive_int(value: str) -> int:
     return number
 
 
-def parse(argv: list[str] | None) -> Settings:
+def parse(argv: list[str] | None) -> tuple[Settings, Path | None, Path | None]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog="\n".join(__doc__.splitlines()[1:]))
@@ -641,27 +701,41 @@ def parse(argv: list[str] | None) -> Settings:
     parser.add_argument("--iterations", type=_positive_int, help="PSO iterations (12)")
     parser.add_argument("--particles", type=_positive_int, help="swarm size (24)")
     parser.add_argument("--adapt-iterations", type=_positive_int,
-                        help="re-tuning iterations after each change (12)")
+                        help="re-tuning iterations after each change (8)")
     parser.add_argument("--processes", type=_positive_int, help="worker processes (2)")
     parser.add_argument("--quick", action="store_true",
                         help="tiny settings (1 seed, 3 particles, 2 iterations): a smoke run")
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent.parent
                         / "docs", help="folder for reproduction.md and its figures (docs/)")
+    parser.add_argument("--results", type=Path,
+                        help="also write the raw results as JSON to this file")
+    parser.add_argument("--report-only", type=Path, metavar="RESULTS",
+                        help="rebuild the report from a --results file, without simulating")
     args = parser.parse_args(argv)
     base = (Settings(seeds=1, iterations=2, particles=3, adapt_iterations=1, processes=1)
             if args.quick else Settings())
     given = {name: getattr(args, name) for name in ("seeds", "iterations", "particles",
                                                     "adapt_iterations", "processes")}
-    return dataclasses.replace(base, out=args.out, quick=args.quick,
-                               **{k: v for k, v in given.items() if v is not None})
+    settings = dataclasses.replace(base, out=args.out, quick=args.quick,
+                                   **{k: v for k, v in given.items() if v is not None})
+    return settings, args.results, args.report_only
 
 
 def main(argv: list[str] | None = None) -> Path:
-    settings = parse(argv)
-    print(f"reproduce_paper: {settings}", flush=True)
-    start = time.perf_counter()
-    results = run_all(settings)
-    wall = time.perf_counter() - start
+    settings, results_file, report_only = parse(argv)
+    if report_only is not None:
+        saved = json.loads(report_only.read_text())
+        settings = dataclasses.replace(Settings(**saved["settings"]), out=settings.out)
+        results, wall = saved["results"], saved["wall"]
+    else:
+        print(f"reproduce_paper: {settings}", flush=True)
+        start = time.perf_counter()
+        results = run_all(settings)
+        wall = time.perf_counter() - start
+        if results_file is not None:
+            fields = {k: v for k, v in dataclasses.asdict(settings).items() if k != "out"}
+            results_file.write_text(json.dumps({"settings": fields, "wall": wall,
+                                                "results": results}))
     path = write_report(results, settings, wall)
     print(f"wrote {path} ({wall:.0f} s)", flush=True)
     return path

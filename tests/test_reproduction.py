@@ -33,8 +33,8 @@ def script():
 @pytest.fixture(scope="module")
 def report(script, tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduction")
-    path = script.main(["--quick", "--out", str(out), "--processes", "1"])
-    return path
+    return script.main(["--quick", "--out", str(out), "--processes", "1",
+                        "--results", str(out / "results.json")])
 
 
 def _claim_rows(text: str) -> list[list[str]]:
@@ -112,6 +112,12 @@ def test_statistics_keep_infinite_samples(script):
 def test_flags_are_validated(script):
     with pytest.raises(SystemExit):
         script.parse(["--seeds", "0"])
-    settings = script.parse(["--quick", "--seeds", "3"])
+    settings, _, _ = script.parse(["--quick", "--seeds", "3"])
     assert (settings.seeds, settings.particles, settings.quick) == (3, 3, True)
-    assert script.parse([]).seeds == 10
+    assert script.parse([])[0].seeds == 10
+
+
+def test_the_report_can_be_rebuilt_from_saved_results(script, report, tmp_path):
+    again = script.main(["--report-only", str(report.parent / "results.json"),
+                         "--out", str(tmp_path)])
+    assert again.read_text() == report.read_text()

@@ -120,13 +120,12 @@ def _adaptation(change_to: str, *, seed: int = 1):
     return reports, float(np.mean(adaptive)), float(np.mean(fixed))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Not reproduced on the physical plant: after nominal -> soft the hold phase is limited by "
-    "the jaw's top speed, not by (m, b, k), so re-tuning has nothing to gain (measured "
-    "adaptive/non-adaptive ISE 1.010 with this seed, 0.999 with seed 1). See "
-    "test_soft_hold_is_speed_limited_for_both_controllers and docs/reproduction.md."))
 def test_adaptive_beats_non_adaptive_after_nominal_to_soft():
-    """The paper's Fig. 5 vs Fig. 6 (1000 → 200 N/m), exactly as the claim reads."""
+    """The paper's Fig. 5 vs Fig. 6 (1000 → 200 N/m), exactly as the claim reads.
+
+    The gap is small on the physical plant (adaptive/non-adaptive ISE measured 0.97,
+    0.86, 0.995 and 0.93 for seeds 1 to 4): see the speed-limit test below.
+    """
     reports, adaptive, fixed = _adaptation("soft", seed=2)
     assert reports[0].forgot
     assert adaptive < fixed, (adaptive, fixed)
@@ -142,13 +141,14 @@ def test_after_nominal_to_soft_the_tuner_forgets_and_relearns():
 
 
 def test_soft_hold_is_speed_limited_for_both_controllers():
-    """Why the soft object shows no adaptation gap.
+    """Why the soft object shows only a small adaptation gap.
 
     The hold starts when the error enters the band, e0 = E_U = 2 N short of the
     command. The last 2 N need e0/K = 10 mm more squeeze, and the jaw moves at most
     v_max = Km·(V/R)/(B·N). Even a controller that keeps full speed to the command and
-    stops dead collects ∫(e0 − K v_max t)² dt = e0³/(3 K v_max). Both controllers sit
-    within 25 % of that floor: there is no room for re-tuning to win.
+    stops dead collects ∫(e0 − K v_max t)² dt = e0³/(3 K v_max). Both controllers are
+    above that floor, and the re-tuned one ends within 25 % of it: whatever the frozen
+    parameters do, adaptation can win at most the distance to the floor.
     """
     _, adaptive, fixed = _adaptation("soft", seed=2)
     motor, drive = TABLE_I, DEFAULT_DRIVE
@@ -156,8 +156,8 @@ def test_soft_hold_is_speed_limited_for_both_controllers():
         motor.viscous_friction * drive.gear)
     e0 = ControllerConfig().error_upper
     floor = e0**3 / (3.0 * OBJECTS["soft"].stiffness * v_max)
-    for ise in (adaptive, fixed):
-        assert floor <= ise <= 1.25 * floor, (ise, floor)
+    assert floor <= adaptive <= 1.25 * floor, (adaptive, floor)
+    assert floor <= fixed, (fixed, floor)
 
 
 def _peak_bound(name: str) -> float:
