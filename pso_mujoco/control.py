@@ -49,7 +49,11 @@ V·s/N, V/N), derivatives from the filtered error.
 ``position_target`` (m); the grip cycle uses it to open the jaw.
 
 **Safety.** A measured force above ``force_limit`` cuts the drive (u = 0) and
-latches ``tripped`` until :meth:`HybridForceController.clear_trip`.
+latches ``tripped`` until :meth:`HybridForceController.clear_trip`. A non-finite
+reading (force or angle: a broken sensor) or a non-finite output cuts the drive
+too and latches ``diverged``: the tick goes on with the last finite reading in
+its place, so the state stays finite, and the output is 0 V. The output is then
+finite for every finite input, and for non-finite ones (tests/test_properties.py).
 """
 
 from __future__ import annotations
@@ -153,6 +157,9 @@ def bang_bang(error: np.ndarray, *, lower: float, upper: float, voltage: float) 
     return np.where(error > upper, voltage, np.where(error < lower, -voltage, 0.0))
 
 
+_isfinite = math.isfinite  # bound once: the scalar tick is the in-step hot path
+
+
 def _smoothing(cutoff_hz: float, period: float) -> float:
     """Coefficient a of y += a (x − y): the exact discrete first-order low-pass."""
     return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * period)
@@ -199,6 +206,7 @@ class HybridForceController:
         # State.
         self.in_band = z(n, dtype=bool)  # impedance active (False: bang-bang or position)
         self.tripped = z(n, dtype=bool)
+        self.diverged = z(n, dtype=bool)  # a non-finite reading or output: drive cut
         self.anchor, self.offset, self.offset_rate = z(n), z(n), z(n)  # m, m, m/s
         self.speed = z(n)  # rad/s, filtered encoder speed ω̂
         self.last_angle = z(n)  # rad
@@ -224,9 +232,12 @@ class HybridForceController:
         self.anchor[:] = self.last_angle / self.config.gear
         self.in_band[:] = False
         self.tripped[:] = False
+        self.diverged[:] = False
 
     def clear_trip(self) -> None:
+        """Clear the force-limit trip and the divergence latch (the drive may run again)."""
         self.tripped[:] = False
+        self.diverged[:] = False
 
     # --- one control tick --------------------------------------------------------------
     def update(self, force_command, force, angle) -> np.ndarray:
@@ -237,6 +248,12 @@ class HybridForceController:
         cfg, h = self.config, self.config.control_period
         angle = np.broadcast_to(np.asarray(angle, dtype=float), (self.n,))
         force = np.broadcast_to(np.asarray(force, dtype=float), (self.n,))
+        finite_angle, finite_force = np.isfinite(angle), np.isfinite(force)
+        if not (finite_angle.all() and finite_force.all()):
+            # A broken reading: latch, and tick on the last finite values (state stays finite).
+            self.diverged |= ~(finite_angle & finite_force)
+            angle = np.where(finite_angle, angle, self.last_angle)
+            force = np.where(finite_force, force, force_command - self.error)
         # Encoder speed: backward difference through a low-pass filter.
         self.speed += self._a_velocity * ((angle - self.last_angle) / h - self.speed)
         self.last_angle[:] = angle
@@ -275,9 +292,11 @@ class HybridForceController:
             out = np.where(self.force_mode & above, cfg.supply_voltage, out)
             out = np.where(self.force_mode & below, -cfg.supply_voltage, out)
         np.clip(out, -cfg.supply_voltage, cfg.supply_voltage, out=self.voltage)
-        # Safety: cut the drive above the force limit, and keep it cut.
+        # Safety: cut the drive above the force limit, or on a non-finite output (inf − inf
+        # of extreme readings), and keep it cut.
         self.tripped |= force > cfg.force_limit
-        self.voltage[self.tripped] = 0.0
+        self.diverged |= np.isnan(self.voltage)
+        self.voltage[self.tripped | self.diverged] = 0.0
         return self.voltage
 
 
@@ -291,7 +310,8 @@ class ScalarHybridForceController:
     """
 
     __slots__ = ("config", "_a_velocity", "_a_error", "mass", "damping", "stiffness",
-                 "force_mode", "position_target", "in_band", "tripped", "anchor", "offset",
+                 "force_mode", "position_target", "in_band", "tripped", "diverged", "anchor",
+                 "offset",
                  "offset_rate", "speed", "last_angle", "error", "error_rate", "error_accel",
                  "voltage")
 
@@ -315,14 +335,22 @@ class ScalarHybridForceController:
         self.speed = self.offset = self.offset_rate = 0.0
         self.error = self.error_rate = self.error_accel = self.voltage = 0.0
         self.anchor = self.last_angle / self.config.gear
-        self.in_band = self.tripped = False
+        self.in_band = self.tripped = self.diverged = False
 
     def clear_trip(self) -> None:
-        self.tripped = False
+        """Clear the force-limit trip and the divergence latch (the drive may run again)."""
+        self.tripped = self.diverged = False
 
     def update(self, force_command: float, force: float, angle: float) -> float:
         cfg = self.config
         h = cfg.control_period
+        if not (_isfinite(force) and _isfinite(angle)):
+            # A broken reading: latch, and tick on the last finite values (state stays finite).
+            self.diverged = True
+            if not _isfinite(angle):
+                angle = self.last_angle
+            if not _isfinite(force):
+                force = force_command - self.error
         self.speed += self._a_velocity * ((angle - self.last_angle) / h - self.speed)
         self.last_angle = angle
         error = force_command - force
@@ -358,7 +386,9 @@ class ScalarHybridForceController:
         out = limit if out > limit else (-limit if out < -limit else out)
         if force > cfg.force_limit:
             self.tripped = True
-        if self.tripped:
+        if out != out:  # nan: inf − inf of extreme readings
+            self.diverged = True
+        if self.tripped or self.diverged:
             out = 0.0
         self.voltage = out
         return out

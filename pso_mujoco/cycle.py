@@ -13,6 +13,21 @@ close phase is reported too, but not scored: it is bang-bang at full voltage
 whatever (m, b, k) are, so its ISE (about 10 N² s on the soft object) is the
 same for every particle and would only bury the differences the swarm must
 see. Vectorised over ``n`` simulations like the controller.
+
+**Travel guards** (off unless the cycle sets them; :class:`~pso_mujoco.stepcontrol.
+InStepEvaluator` sets both from its plant). With no object between the jaws the
+bang-bang branch drives full voltage toward the end stop. The runner watches the
+encoder travel: past ``search_travel`` (the expected contact travel plus the
+object's max compression) in force mode with the load cell below
+``contact_threshold``, it stops with "no contact"; past ``max_travel`` (the end
+stop less :data:`~pso_mujoco.params.JAW_END_MARGIN`) in any mode, with "travel
+end". A stop switches the controller to the position servo at
+``open_position`` (the jaw backs off at once) and ends the cycle; a force-limit
+trip or a non-finite reading (the controller's ``diverged``) ends it too. The
+reason is ``stop`` in the metrics (:data:`STOP_REASONS`).
+
+:meth:`GripCycleRunner.retreat` opens the jaw with the servo and holds it there:
+the evaluators' safe recovery after a failed cycle.
 """
 
 from __future__ import annotations
@@ -26,7 +41,8 @@ import numpy as np
 from pso_mujoco.control import HybridForceController, ScalarHybridForceController
 from pso_mujoco.params import _require_positive
 
-__all__ = ["CycleMetrics", "GripCycle", "GripCycleRunner", "Phase", "ScalarGripCycleRunner"]
+__all__ = ["CycleMetrics", "GripCycle", "GripCycleRunner", "Phase", "STOP_REASONS",
+           "ScalarGripCycleRunner"]
 
 
 class Phase(IntEnum):
@@ -39,6 +55,11 @@ class Phase(IntEnum):
 # Plain ints for the hot paths (an IntEnum attribute lookup costs a microsecond).
 _OPENING, _CLOSING, _HOLDING, _DONE = (int(p) for p in Phase)
 
+#: Why the runner stopped a cycle early, by ``CycleMetrics.stop`` code ("" = it did not).
+#: A force-limit trip is reported by ``tripped`` (and code 0), as before.
+STOP_REASONS = ("", "no contact", "travel end", "non-finite reading")
+_STOP_NONE, _STOP_NO_CONTACT, _STOP_TRAVEL_END, _STOP_NON_FINITE = range(4)
+
 
 @dataclass(frozen=True)
 class GripCycle:
@@ -49,15 +70,30 @@ class GripCycle:
     open_timeout: float = 4.0  # s: the longest opening (soft object: about 1.3 s)
     open_tolerance: float = 2e-4  # m, "at the open position"
     rest_speed: float = 2e-3  # m/s, "at rest"
+    max_travel: float | None = None  # m of travel the drive stops short of (None: no guard)
+    search_travel: float | None = None  # m: contact must show by this travel (None: no guard)
+    contact_threshold: float = 0.5  # N: "the load cell sees contact" (17x the realistic
+    # sensor's 0.03 N rms noise)
 
     def __post_init__(self) -> None:
         for name, unit in (("force_command", "N"), ("hold_time", "s"), ("close_timeout", "s"),
-                           ("open_timeout", "s"), ("open_tolerance", "m"), ("rest_speed", "m/s")):
+                           ("open_timeout", "s"), ("open_tolerance", "m"), ("rest_speed", "m/s"),
+                           ("contact_threshold", "N")):
             _require_positive(f"GripCycle.{name}", getattr(self, name), unit)
         if not (math.isfinite(self.open_position) and self.open_position >= 0):
             raise ValueError(
                 f"GripCycle.open_position must be finite and >= 0 (m), got {self.open_position!r}"
             )
+        for name in ("max_travel", "search_travel"):
+            value = getattr(self, name)
+            if value is not None:
+                _require_positive(f"GripCycle.{name}", value, "m")
+                if value <= self.open_position:
+                    raise ValueError(f"GripCycle.{name} must lie beyond open_position "
+                                     f"({self.open_position!r} m), got {value!r}")
+        if self.contact_threshold >= self.force_command:
+            raise ValueError(f"GripCycle.contact_threshold must be below force_command "
+                             f"({self.force_command!r} N), got {self.contact_threshold!r}")
 
 
 @dataclass(frozen=True)
@@ -71,6 +107,7 @@ class CycleMetrics:
     bangbang_fraction: np.ndarray  # share of force-mode ticks spent in bang-bang
     reached_band: np.ndarray  # bool: the error entered the band before close_timeout
     tripped: np.ndarray  # bool: the force limit cut the drive
+    stop: np.ndarray | None = None  # int: the runner's early stop, index of STOP_REASONS
 
 
 class GripCycleRunner:
@@ -94,6 +131,11 @@ class GripCycleRunner:
         self._reached = np.zeros(n, dtype=bool)
         self._error = np.zeros(n)
         self._tmp = np.zeros(n)
+        self.stop = np.zeros(n, dtype=np.int8)  # STOP_REASONS index of the present cycle
+        self._retreating = np.zeros(n, dtype=bool)
+        self._guarded = cycle.max_travel is not None or cycle.search_travel is not None
+        self._max_travel = math.inf if cycle.max_travel is None else cycle.max_travel
+        self._search_travel = math.inf if cycle.search_travel is None else cycle.search_travel
 
     def start(self, which=None) -> None:
         """Begin a new cycle (for all simulations, or where ``which`` is True)."""
@@ -104,6 +146,21 @@ class GripCycleRunner:
                       self._force_ticks, self._bangbang_ticks):
             array[which] = 0.0
         self._reached[which] = False
+        self.stop[which] = _STOP_NONE
+        self._retreating[which] = False
+        self.controller.position_target[which] = self.cycle.open_position
+        self.controller.force_mode[which] = False
+        self.command[which] = 0.0
+
+    def retreat(self, which=None) -> None:
+        """Open the jaw with the servo and hold it open: an opening phase that ends in DONE.
+
+        The safe recovery after a failed cycle; the metrics of that cycle are kept.
+        """
+        which = np.ones(self.n, dtype=bool) if which is None else np.asarray(which, dtype=bool)
+        self.phase[which] = _OPENING
+        self.phase_time[which] = 0.0
+        self._retreating[which] = True
         self.controller.position_target[which] = self.cycle.open_position
         self.controller.force_mode[which] = False
         self.command[which] = 0.0
@@ -139,6 +196,8 @@ class GripCycleRunner:
     def _advance(self, force, angle) -> None:
         controller, cycle = self.controller, self.cycle
         phase = self.phase
+        if self._guarded:
+            self._guard(force, angle)
         # open -> close: at the open position and at rest, or out of time.
         opening = phase == _OPENING
         if opening.any():
@@ -148,6 +207,10 @@ class GripCycleRunner:
                 np.abs(speed) < cycle.rest_speed)
             go = opening & (there | (self.phase_time >= cycle.open_timeout))
             if go.any():
+                held = go & self._retreating  # a retreat ends open, in position mode
+                phase[held] = _DONE
+                self._retreating[held] = False
+                go &= ~held
                 phase[go] = _CLOSING
                 self.phase_time[go] = 0.0
                 controller.force_mode[go] = True
@@ -166,10 +229,30 @@ class GripCycleRunner:
                 self.phase_time[go] = 0.0
         holding = phase == _HOLDING
         finished = holding & (self.phase_time >= cycle.hold_time - 1e-12)
-        # A force-limit trip ends the cycle at once: the drive stays cut until cleared.
-        finished |= controller.tripped & (phase != _DONE)
+        # A force-limit trip or a non-finite reading ends the cycle at once: the drive stays
+        # cut until cleared.
+        finished |= (controller.tripped | controller.diverged) & (phase != _DONE)
+        self.stop[controller.diverged & (phase != _DONE) & (self.stop == _STOP_NONE)] = (
+            _STOP_NON_FINITE)
         if finished.any():
             phase[finished] = _DONE
+
+    def _guard(self, force, angle) -> None:
+        """The travel guards (module docstring): stop the drive short of the end stop."""
+        controller, cycle = self.controller, self.cycle
+        travel = np.asarray(angle) / controller.config.gear
+        live = (self.stop == _STOP_NONE) & ~self._retreating  # not stopped, not backing off
+        end = live & (travel > self._max_travel)
+        lost = (live & ~end & controller.force_mode & (travel > self._search_travel)
+                & (np.asarray(force) < cycle.contact_threshold))
+        stopped = end | lost
+        if stopped.any():
+            self.stop[end] = _STOP_TRAVEL_END
+            self.stop[lost] = _STOP_NO_CONTACT
+            self.phase[stopped] = _DONE
+            controller.force_mode[stopped] = False
+            controller.position_target[stopped] = cycle.open_position
+            self.command[stopped] = 0.0
 
     def metrics(self) -> CycleMetrics:
         """The present (or last) cycle's measurements, as copies."""
@@ -182,6 +265,7 @@ class GripCycleRunner:
             bangbang_fraction=self._bangbang_ticks / ticks,
             reached_band=self._reached.copy(),
             tripped=self.controller.tripped.copy(),
+            stop=self.stop.copy(),
         )
 
 
@@ -194,6 +278,10 @@ class ScalarGripCycleRunner:
         self.phase = _DONE
         self.phase_time = 0.0
         self.command = 0.0
+        self.stop = _STOP_NONE
+        self._retreating = False
+        self._max_travel = math.inf if cycle.max_travel is None else cycle.max_travel
+        self._search_travel = math.inf if cycle.search_travel is None else cycle.search_travel
         self._clear()
 
     def _clear(self) -> None:
@@ -205,6 +293,17 @@ class ScalarGripCycleRunner:
         self.phase = _OPENING
         self.phase_time = 0.0
         self._clear()
+        self.stop = _STOP_NONE
+        self._retreating = False
+        self.controller.position_target = self.cycle.open_position
+        self.controller.force_mode = False
+        self.command = 0.0
+
+    def retreat(self) -> None:
+        """Open the jaw with the servo and hold it open (see :meth:`GripCycleRunner.retreat`)."""
+        self.phase = _OPENING
+        self.phase_time = 0.0
+        self._retreating = True
         self.controller.position_target = self.cycle.open_position
         self.controller.force_mode = False
         self.command = 0.0
@@ -238,15 +337,22 @@ class ScalarGripCycleRunner:
 
     def _advance(self, force: float, angle: float) -> None:
         controller, cycle = self.controller, self.cycle
+        travel = angle / controller.config.gear
+        if travel > self._search_travel or travel > self._max_travel:  # inf when unguarded
+            self._guard(force, travel)
         if self.phase == _OPENING:
             gear = controller.config.gear
-            there = (abs(angle / gear - cycle.open_position) < cycle.open_tolerance
+            there = (abs(travel - cycle.open_position) < cycle.open_tolerance
                      and abs(controller.speed / gear) < cycle.rest_speed)
             if there or self.phase_time >= cycle.open_timeout:
-                self.phase = _CLOSING
-                self.phase_time = 0.0
-                controller.force_mode = True
-                self.command = cycle.force_command
+                if self._retreating:  # a retreat ends open, in position mode
+                    self.phase = _DONE
+                    self._retreating = False
+                else:
+                    self.phase = _CLOSING
+                    self.phase_time = 0.0
+                    controller.force_mode = True
+                    self.command = cycle.force_command
         if self.phase == _CLOSING:
             cfg = controller.config
             error = self.command - force
@@ -257,8 +363,26 @@ class ScalarGripCycleRunner:
                 self.phase_time = 0.0
         if self.phase == _HOLDING and self.phase_time >= cycle.hold_time - 1e-12:
             self.phase = _DONE
-        if controller.tripped and self.phase != _DONE:
+        if (controller.tripped or controller.diverged) and self.phase != _DONE:
+            if controller.diverged and self.stop == _STOP_NONE:
+                self.stop = _STOP_NON_FINITE
             self.phase = _DONE
+
+    def _guard(self, force: float, travel: float) -> None:
+        """The travel guards (module docstring): stop the drive short of the end stop."""
+        if self.stop != _STOP_NONE or self._retreating:  # stopped already, or backing off
+            return
+        controller = self.controller
+        if travel > self._max_travel:
+            self.stop = _STOP_TRAVEL_END
+        elif controller.force_mode and force < self.cycle.contact_threshold:
+            self.stop = _STOP_NO_CONTACT
+        else:
+            return
+        self.phase = _DONE
+        controller.force_mode = False
+        controller.position_target = self.cycle.open_position
+        self.command = 0.0
 
     def metrics(self) -> CycleMetrics:
         """The present (or last) cycle's measurements, as arrays of shape (1,)."""
@@ -268,4 +392,5 @@ class ScalarGripCycleRunner:
             peak_force=np.array([self._peak]), max_abs_error=np.array([self._max_error]),
             bangbang_fraction=np.array([self._bangbang_ticks / ticks]),
             reached_band=np.array([self._reached]), tripped=np.array([self.controller.tripped]),
+            stop=np.array([self.stop], dtype=np.int8),
         )

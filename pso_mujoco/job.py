@@ -5,6 +5,14 @@
 atomically (temp file, then rename), the summary and figure before the video
 so that a rendering failure loses nothing already computed. ``scripts/grip.py``
 is the command line around them.
+
+``JobConfig.faults`` (:class:`~pso_mujoco.faults.Fault`) are injected into the
+learning and the final grip; stochastic faults draw from their own generator,
+seeded from ``seed`` (so the PSO's draws are those of the run without faults).
+Every fault event and every safe recovery goes to the log and to the summary's
+``faults`` and ``recoveries``. ``JobConfig.object`` may be the path of a user's
+object MJCF (:func:`pso_mujoco.scene.load_user_object`); outputs are then named
+after the file's stem.
 """
 
 from __future__ import annotations
@@ -21,10 +29,17 @@ import numpy as np
 from pso_mujoco.atomic import atomic_output
 from pso_mujoco.control import ControllerConfig
 from pso_mujoco.cycle import GripCycle
-from pso_mujoco.params import LOAD_CELL_RATING_N, OBJECTS, _unknown_name_message, object_params
+from pso_mujoco.faults import Fault, FaultInjector, check_faults
+from pso_mujoco.params import (
+    DEFAULT_DRIVE,
+    LOAD_CELL_RATING_N,
+    ObjectParams,
+    _unknown_name_message,
+    object_params,
+)
 from pso_mujoco.plant import Plant
 from pso_mujoco.pso import PSOConfig
-from pso_mujoco.scene import MOTOR_BACKENDS
+from pso_mujoco.scene import MOTOR_BACKENDS, resolve_object
 from pso_mujoco.sensors import SensorModel
 from pso_mujoco.stepcontrol import InStepEvaluator
 from pso_mujoco.tuner import CycleResult, ImpedanceParams, IterationReport, OnlineTuner, TunerConfig
@@ -53,9 +68,12 @@ class JobConfig:
     log_space: bool = True  # PSO in log10(m, b, k)
     sensors: SensorModel = SensorModel()
     final_hold: float = 2.0  # s of hold in the final grip
+    faults: tuple[Fault, ...] = ()  # injected into learning and the final grip
 
     def __post_init__(self) -> None:
-        object_params(self.object)
+        obj = resolve_object(self.object)  # a name, or a user object's MJCF path
+        object.__setattr__(self, "faults", tuple(self.faults))
+        check_faults(self.faults, object=obj, supply_voltage=DEFAULT_DRIVE.supply_voltage)
         if self.controller not in CONTROLLERS:
             raise ValueError(_unknown_name_message("controller", self.controller, CONTROLLERS))
         if self.motor not in MOTOR_BACKENDS:
@@ -71,12 +89,21 @@ class JobConfig:
             raise ValueError("change_to and change_at go together: give both or neither")
         if self.change_to is not None:
             new = object_params(self.change_to)
-            if new.kind != "spring" or OBJECTS[self.object].kind != "spring":
+            if new.kind != "spring" or obj.kind != "spring":
                 raise ValueError(f"change_to: only spring objects can be swapped mid-run, got "
                                  f"{self.object!r} -> {self.change_to!r}")
             if not 0 <= self.change_at < self.iterations:
                 raise ValueError(f"change_at must be an iteration in 0..{self.iterations - 1}, "
                                  f"got {self.change_at!r}")
+
+    @property
+    def resolved_object(self) -> ObjectParams:
+        return resolve_object(self.object)
+
+    @property
+    def name(self) -> str:
+        """The object's name: the stem of the outputs (a user object's file stem)."""
+        return self.resolved_object.name
 
 
 @dataclass(frozen=True)
@@ -129,6 +156,9 @@ class JobResult:
     sim_time: float
     wall_time: float
     model: object = field(repr=False)  # the compiled MjModel, for rendering
+    faults: list[dict] = field(default_factory=list)  # FaultEvent.as_dict() per fault
+    recoveries: list[dict] = field(default_factory=list)  # Recovery.as_dict() per recovery
+    true_peak_force: float | None = None  # N, the true load cell's peak (with faults)
 
 
 Progress = Callable[[int, int, IterationReport | None], None]
@@ -144,25 +174,43 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
     cycle = GripCycle(force_command=config.force)
     peaks, bangbang = [], []
 
+    injector = None
+    if config.faults:  # their own stream: the PSO draws as in the run without faults
+        fault_rng = np.random.default_rng(np.random.SeedSequence(config.seed).spawn(1)[0])
+        injector = FaultInjector(faults=config.faults, rng=fault_rng)
+
     def on_cycle(result: CycleResult) -> None:
         peaks.append(result.peak_force)
         bangbang.append(result.bangbang_fraction)
-        if result.failed:
-            log(f"cycle at t={result.start_time:.2f} s scored 0: {result.failed}")
+        _log_cycle(result, log)
 
     with Plant.make(object=config.object, motor=config.motor) as plant:
         with InStepEvaluator(plant=plant, rng=rng, controller=controller, cycle=cycle,
-                             sensors=config.sensors) as evaluator:
+                             sensors=config.sensors, faults=injector) as evaluator:
             reports, best = _learn(config, plant, evaluator, rng, on_cycle, progress, log)
-        final = _final_grip(plant, best, config, controller, rng, fps)
+        final, final_recoveries = _final_grip(plant, best, config, controller, rng, fps,
+                                              injector)
+        _log_cycle(final.result, log)
         sim_time = plant.time
         model = plant.model
+    recoveries = [r.as_dict() for r in evaluator.recoveries + final_recoveries]
     return JobResult(
         config=config, reports=reports, best=best, final=final,
         learning_peak_force=max(peaks), learning_bangbang_fraction=float(np.mean(bangbang)),
         learning_trips=sum(r.trips for r in reports), sim_time=sim_time,
         wall_time=time.perf_counter() - start, model=model,
+        faults=injector.report() if injector is not None else [], recoveries=recoveries,
+        true_peak_force=injector.peak_force if injector is not None else None,
     )
+
+
+def _log_cycle(result: CycleResult, log: Callable[[str], None]) -> None:
+    """The log lines of one cycle: its fault events, a failure and the recovery."""
+    for line in result.faults:
+        log(line)
+    if result.failed:
+        recovery = f"; recovery: {result.recovery}" if result.recovery else ""
+        log(f"cycle at t={result.start_time:.2f} s scored 0: {result.failed}{recovery}")
 
 
 def _learn(config, plant, evaluator, rng, on_cycle, progress, log):
@@ -218,10 +266,12 @@ def _report_line(r: IterationReport) -> str:
             f"trips {r.trips}{', memories cleared' if r.forgot else ''}")
 
 
-def _final_grip(plant, params, config, controller, rng, fps) -> FinalGrip:
+def _final_grip(plant, params, config, controller, rng, fps,
+                injector) -> tuple[FinalGrip, list]:
     cycle = GripCycle(force_command=config.force, hold_time=config.final_hold)
     with InStepEvaluator(plant=plant, rng=rng, controller=controller, cycle=cycle,
-                         sensors=config.sensors, check_every=plant.timestep) as evaluator:
+                         sensors=config.sensors, check_every=plant.timestep,
+                         faults=injector) as evaluator:
         capacity = int((cycle.open_timeout + cycle.close_timeout + cycle.hold_time + 2) * 1000)
         trace = evaluator.control.record(capacity)
         frames_t, frames_q = [], []
@@ -237,18 +287,19 @@ def _final_grip(plant, params, config, controller, rng, fps) -> FinalGrip:
                 close_start[0] = plant.time
 
         result = evaluator.run_cycle(params, observe=observe)
-    return FinalGrip(params=params, result=result, t=trace.column("t"),
-                     force=trace.column("force"), command=trace.column("command"),
-                     in_band=trace.column("in_band").astype(bool),
-                     frame_times=np.array(frames_t), frame_qpos=np.array(frames_q),
-                     close_start=close_start[0])
+    final = FinalGrip(params=params, result=result, t=trace.column("t"),
+                      force=trace.column("force"), command=trace.column("command"),
+                      in_band=trace.column("in_band").astype(bool),
+                      frame_times=np.array(frames_t), frame_qpos=np.array(frames_q),
+                      close_start=close_start[0])
+    return final, evaluator.recoveries
 
 
 # --- outputs ---------------------------------------------------------------------------------
 def summary(result: JobResult, *, video: str | None, figure: str) -> dict:
     """The summary JSON contract (README, "grip.py")."""
     config = result.config
-    obj = object_params(config.object)
+    obj = config.resolved_object
     best_ise = [r.best_cost for r in result.reports]
     finite = [i for i, value in enumerate(best_ise) if math.isfinite(value)]
     best_iteration = None
@@ -257,7 +308,7 @@ def summary(result: JobResult, *, video: str | None, figure: str) -> dict:
         best_iteration = next(i for i in finite if best_ise[i] == final_best)
     return {
         "object": config.object,
-        "stiffness_N_per_m": obj.stiffness,
+        "stiffness_N_per_m": _finite_or_none(obj.stiffness),
         "force_command_N": config.force,
         "controller": config.controller,
         "motor": config.motor,
@@ -278,6 +329,9 @@ def summary(result: JobResult, *, video: str | None, figure: str) -> dict:
         "realtime_factor": result.sim_time / result.wall_time,
         "video": video,
         "figure": figure,
+        "faults": result.faults,
+        "recoveries": result.recoveries,
+        "true_peak_force_N": result.true_peak_force,
     }
 
 
@@ -311,7 +365,7 @@ def write_figure(path: str, result: JobResult) -> None:
     left.axvspan(0, 0, color="tab:orange", alpha=0.15, label="bang-bang")
     b = final.params
     left.set(xlabel="time (s)", ylabel="force (N)",
-             title=f"final grip, {config.object}: m={b.m:.3g}, b={b.b:.3g}, k={b.k:.3g}")
+             title=f"final grip, {config.name}: m={b.m:.3g}, b={b.b:.3g}, k={b.k:.3g}")
     left.legend(loc="lower right", fontsize=8)
     best = [r.best_cost for r in result.reports]
     iterations = np.arange(1, len(best) + 1)
@@ -343,10 +397,11 @@ def render_final_grip(result: JobResult, *, width: int, height: int,
     carriage = int(model.joint(NAMES.carriage).qposadr[0])
     panel_width = width // 3
     t0 = final.t[0]
-    name = result.config.object
+    obj = result.config.resolved_object
+    title = obj.name if math.isnan(obj.stiffness) else f"{obj.name}, {obj.stiffness:g} N/m"
     panel = ForcePanel(width=panel_width, height=height, t=final.t - t0, force=final.force,
                        command=final.command, in_band=final.in_band | (final.command <= 0),
-                       title=f"{name}, {OBJECTS[name].stiffness:g} N/m")
+                       title=title)
     frames = []
     with offscreen_renderer(model, width=width - panel_width, height=height) as renderer:
         for time_s, qpos in zip(final.frame_times, final.frame_qpos, strict=True):
@@ -369,7 +424,7 @@ def write_outputs(result: JobResult, *, out_dir: str, summary_path: str | None =
     """
     from pso_mujoco.render import write_video
 
-    name = result.config.object
+    name = result.config.name
     figure = os.path.join(out_dir, f"{name}.png")
     summary_path = summary_path or os.path.join(out_dir, f"{name}.json")
     write_figure(figure, result)

@@ -16,9 +16,12 @@ from dataclasses import dataclass
 
 __all__ = [
     "DriveParams",
+    "ENCODER_COUNTS_PER_REV",
+    "JAW_END_MARGIN",
     "LOAD_CELL_RATING_N",
     "MotorParams",
     "OBJECTS",
+    "OBJECT_KINDS",
     "ObjectParams",
     "SPRING_PAD_DAMPING_RATIO",
     "SPRING_PAD_MASS",
@@ -132,6 +135,15 @@ DEFAULT_DRIVE = DriveParams(lead=0.050, supply_voltage=24.0)
 #: Load-cell rating of the paper's experiment: 15 kg (USB30 PARCELL) × 9.80665 m/s².
 LOAD_CELL_RATING_N = 15.0 * 9.80665
 
+#: Motor encoder (Bourns optical, 256 lines read in quadrature): counts per rotor revolution.
+ENCODER_COUNTS_PER_REV = 1024
+
+#: m: how far short of the carriage's end stop (0.100 m of travel, gripper.xml) the travel
+#: guard stops the drive. At the 46.6 mm/s no-load speed the jaw coasts about 0.7 mm on the
+#: decaying current once the drive is cut (L/R = 15 ms), and the in-step supervisor looks
+#: every 10 ms (0.5 mm of travel): 5 mm leaves a margin of about 4.
+JAW_END_MARGIN = 0.005
+
 
 @dataclass(frozen=True)
 class SimParams:
@@ -154,22 +166,43 @@ class SimParams:
 DEFAULT_SIM = SimParams(timestep=5e-4, integrator="euler")
 
 
+OBJECT_KINDS = ("spring", "flex", "user")
+
+
 @dataclass(frozen=True)
 class ObjectParams:
-    """A gripped object. Linear objects are a rigid pad on a spring."""
+    """A gripped object. Linear objects are a rigid pad on a spring.
+
+    ``kind="user"`` is a user's own object MJCF at ``path`` (see
+    :func:`pso_mujoco.scene.load_user_object`); its stiffness and max_compression
+    are what the file declares, or nan where it declares nothing.
+    """
 
     name: str
-    kind: str  # "spring" (linear pad on a slide spring) or "flex" (deformable flexcomp)
-    stiffness: float  # N/m, spring rate of the object (flex: small-strain estimate)
+    kind: str  # "spring" (pad on a slide spring), "flex" (flexcomp) or "user" (a user's MJCF)
+    stiffness: float  # N/m, spring rate of the object (flex: small-strain estimate; user: nan
+    # if not declared)
     damping: float  # N·s/m, object's internal damping
-    max_compression: float  # m, the spring bottoms out beyond this (rigid stop)
+    max_compression: float  # m, the spring bottoms out beyond this (rigid stop; user: nan if
+    # not declared)
     description: str
+    path: str = ""  # the object's MJCF file (user objects only)
 
     def __post_init__(self) -> None:
-        if self.kind not in ("spring", "flex"):
-            raise ValueError(f"ObjectParams.kind must be 'spring' or 'flex', got {self.kind!r}")
-        _require_positive("ObjectParams.stiffness", self.stiffness, "N/m")
-        _require_positive("ObjectParams.max_compression", self.max_compression, "m")
+        if self.kind not in OBJECT_KINDS:
+            raise ValueError(
+                f"ObjectParams.kind must be 'spring', 'flex' or 'user', got {self.kind!r}")
+        if self.kind == "user":
+            if not (isinstance(self.path, str) and self.path):
+                raise ValueError(f"ObjectParams.path: a user object needs its MJCF file, got "
+                                 f"{self.path!r}")
+            for name, unit in (("stiffness", "N/m"), ("max_compression", "m")):
+                value = getattr(self, name)
+                if not math.isnan(value):  # nan: not declared by the file
+                    _require_positive(f"ObjectParams.{name}", value, unit)
+        else:
+            _require_positive("ObjectParams.stiffness", self.stiffness, "N/m")
+            _require_positive("ObjectParams.max_compression", self.max_compression, "m")
         if not (math.isfinite(self.damping) and self.damping >= 0):
             raise ValueError(f"ObjectParams.damping must be finite and >= 0, got {self.damping!r}")
 

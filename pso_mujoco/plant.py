@@ -9,6 +9,7 @@ motor callback (callback backend) for exactly the ``with`` block.
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 from dataclasses import dataclass
 
@@ -17,7 +18,14 @@ import numpy as np
 
 from pso_mujoco import motor as motor_module
 from pso_mujoco.params import ObjectParams, object_params
-from pso_mujoco.scene import GRIPPER, OBJECT, SceneConfig, load_model
+from pso_mujoco.scene import (
+    GRIPPER,
+    OBJECT,
+    SceneConfig,
+    jaw_contact_travel,
+    load_model,
+    object_geoms,
+)
 
 __all__ = ["Plant", "PlantNames", "contact_force_reference", "screw_quaternion"]
 
@@ -61,12 +69,15 @@ class Plant:
         self._touch_adr = int(m.sensor_adr[m.sensor(NAMES.load_cell).id])
         self._encoder_adr = int(m.sensor_adr[m.sensor(NAMES.encoder).id])
         self._spring = m.joint(NAMES.object_spring).id if config.object.kind == "spring" else -1
+        self._object_geoms, self._object_flexes = object_geoms(m)
+        self._object_bits: dict | None = None  # saved contact bits while the object is removed
         self._stack: contextlib.ExitStack | None = None
 
     @classmethod
     def make(cls, *, object: str | ObjectParams = "nominal", motor: str = "callback",
              current_update: str = "euler", **config) -> Plant:
-        """A plant from an object name and keyword options of :class:`SceneConfig`."""
+        """A plant from an object name (or a user object's MJCF path) and keyword options of
+        :class:`SceneConfig`."""
         return cls(SceneConfig.make(object=object, motor=motor, **config),
                    current_update=current_update)
 
@@ -103,6 +114,22 @@ class Plant:
     def reset(self) -> None:
         mujoco.mj_resetData(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
+
+    def reset_open(self) -> None:
+        """Back to the reset state (jaw fully open, zero current, object at rest), keeping the
+        simulation time and the model's changes (stiffness, removed object): the safe
+        recovery from a non-finite state."""
+        time = self.data.time
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.time = time if math.isfinite(time) else 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def state_finite(self) -> bool:
+        """Whether positions, velocities and currents are all finite."""
+        d = self.data
+        return bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
+                    and np.isfinite(d.act).all())
 
     @property
     def timestep(self) -> float:
@@ -199,6 +226,47 @@ class Plant:
         self.config = SceneConfig(object=new, motor=self.config.motor,
                                   motor_params=self.config.motor_params,
                                   drive=self.config.drive, sim=self.config.sim)
+
+    @functools.cached_property
+    def contact_travel(self) -> float:
+        """Closing travel (m) at which the jaw touches the object at rest (0.010 for the
+        built-in objects), from MuJoCo's collision on the compiled model."""
+        travel = jaw_contact_travel(self.model)
+        if travel is None:  # user objects are checked on load: this is a built-in model bug
+            raise RuntimeError(f"object {self.config.object.name!r}: the jaw cannot reach it")
+        return travel
+
+    @property
+    def object_present(self) -> bool:
+        """False while :meth:`set_object_present` has removed the object."""
+        return self._object_bits is None
+
+    def set_object_present(self, present: bool) -> None:
+        """Remove the object (the jaw closes on nothing) or put it back.
+
+        Removal zeroes the contype and conaffinity of the object's geoms and flexes
+        that can touch the jaw, so no contact forms; the bodies stay (and a spring
+        pad relaxes to its rest length). Restoring writes the saved bits back: do it
+        with the jaw clear of the object (``jaw_position < contact_travel``).
+        """
+        m = self.model
+        if not present and self._object_bits is None:
+            _ = self.contact_travel  # measured (and cached) while the object is there
+            self._object_bits = {
+                "geom": [(g, int(m.geom_contype[g]), int(m.geom_conaffinity[g]))
+                         for g in self._object_geoms],
+                "flex": [(f, int(m.flex_contype[f]), int(m.flex_conaffinity[f]))
+                         for f in self._object_flexes]}
+            for g in self._object_geoms:
+                m.geom_contype[g] = m.geom_conaffinity[g] = 0
+            for f in self._object_flexes:
+                m.flex_contype[f] = m.flex_conaffinity[f] = 0
+        elif present and self._object_bits is not None:
+            for g, contype, conaffinity in self._object_bits["geom"]:
+                m.geom_contype[g], m.geom_conaffinity[g] = contype, conaffinity
+            for f, contype, conaffinity in self._object_bits["flex"]:
+                m.flex_contype[f], m.flex_conaffinity[f] = contype, conaffinity
+            self._object_bits = None
 
     def _require_spring(self, what: str) -> None:
         if self._spring < 0:

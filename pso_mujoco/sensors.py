@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pso_mujoco.params import ENCODER_COUNTS_PER_REV
+
 __all__ = ["ScalarSensors", "SensorModel", "Sensors"]
 
 
@@ -45,7 +47,7 @@ class SensorModel:
 
     @classmethod
     def realistic(cls) -> SensorModel:
-        return cls(force_noise=0.03, force_cutoff=200.0, encoder_counts=1024)
+        return cls(force_noise=0.03, force_cutoff=200.0, encoder_counts=ENCODER_COUNTS_PER_REV)
 
     @property
     def is_ideal(self) -> bool:

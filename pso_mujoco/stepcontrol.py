@@ -12,12 +12,30 @@ The runner is anything with ``tick(force, angle) -> voltage`` on floats, a
 ``command`` (N) and a ``controller`` with ``in_band``: a
 :class:`~pso_mujoco.cycle.ScalarGripCycleRunner`, for instance. The handler
 is the per-step hot path, so it touches only floats and preallocated views.
+With a :class:`~pso_mujoco.faults.FaultInjector` a second handler runs instead,
+which passes the readings through the faults and clamps the voltage to a
+sagging supply; without faults that handler is never installed (no cost).
+
+**Safe recovery** (:class:`InStepEvaluator`). A cycle fails (fitness 0, cost inf)
+on a force-limit trip, a non-finite reading or state, a MuJoCo warning (bad
+qacc: MuJoCo resets the data itself), a MuJoCo error, the runner's travel
+guards (no contact, travel end) or the supervisor's own look at the true jaw
+travel every ``check_every`` seconds (past the end stop less
+:data:`~pso_mujoco.params.JAW_END_MARGIN`: "travel end"). After a failed cycle
+the evaluator brings the plant back to a safe open state: a non-finite state is
+reset (:meth:`Plant.reset_open`: jaw open, zero current, the clock kept), then
+the servo opens the jaw to the cycle's open position and the drive is cut
+(0 V). Each recovery is a :class:`Recovery` in ``evaluator.recoveries``, and
+learning goes on with the next cycle.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Protocol
 
 import mujoco
@@ -25,13 +43,14 @@ import numpy as np
 
 from pso_mujoco import callbacks
 from pso_mujoco.control import ControllerConfig, ScalarHybridForceController
-from pso_mujoco.cycle import GripCycle, ScalarGripCycleRunner
+from pso_mujoco.cycle import GripCycle, Phase, ScalarGripCycleRunner
+from pso_mujoco.faults import FaultInjector
+from pso_mujoco.params import JAW_END_MARGIN
 from pso_mujoco.plant import NAMES, Plant
 from pso_mujoco.sensors import ScalarSensors, SensorModel
 from pso_mujoco.tuner import CycleResult, ImpedanceParams
 
-__all__ = ["InStepControl", "InStepEvaluator", "Trace"]
-
+__all__ = ["InStepControl", "InStepEvaluator", "Recovery", "Trace", "guarded_cycle"]
 
 
 class Runner(Protocol):
@@ -72,7 +91,8 @@ class InStepControl:
     """Runs ``runner.tick`` inside mj_step at the controller's period."""
 
     def __init__(self, plant: Plant, *, runner: Runner, sensors: SensorModel = SensorModel(),
-                 rng: np.random.Generator | None = None) -> None:
+                 rng: np.random.Generator | None = None,
+                 faults: FaultInjector | None = None) -> None:
         control_period = runner.controller.config.control_period
         ratio = control_period / plant.timestep
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
@@ -92,12 +112,21 @@ class InStepControl:
         self._sample = self.sensors.sample if not sensors.is_ideal else None
         self._countdown = 0
         self._stack: contextlib.ExitStack | None = None
+        if faults is not None and not isinstance(faults, FaultInjector):
+            raise TypeError(f"faults must be a FaultInjector, got {faults!r}")
+        self.faults = faults if faults else None
+        self._handler = self._control
+        if self.faults is not None:
+            self.faults.bind(plant, control_period=control_period,
+                             supply_voltage=runner.controller.config.supply_voltage,
+                             encoder_counts=sensors.encoder_counts)
+            self._handler = self._control_with_faults
 
     def __enter__(self) -> InStepControl:
         if not self.plant.active:
             raise RuntimeError("enter the Plant ('with plant:') before its InStepControl")
         stack = contextlib.ExitStack()
-        stack.enter_context(callbacks.control_owner(self.plant.data, self._control))
+        stack.enter_context(callbacks.control_owner(self.plant.data, self._handler))
         self._stack = stack
         self._countdown = 0
         return self
@@ -130,29 +159,99 @@ class InStepControl:
             trace.append(d.time, force, runner.command, voltage, angle,
                          runner.controller.in_band)
 
+    def _control_with_faults(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """:meth:`_control` with the faults between the sensors and the controller."""
+        if self._countdown:
+            self._countdown -= 1
+            return
+        self._countdown = self.ratio - 1
+        sensordata = d.sensordata
+        true_force = force = float(sensordata[self._force_adr])
+        angle = float(sensordata[self._angle_adr])
+        if self._sample is not None:
+            force, angle = self._sample(force, angle)
+        faults = self.faults
+        force, angle = faults.apply(d.time, force, angle, true_force, d)
+        runner = self.runner
+        voltage = runner.tick(force, angle)
+        limit = faults.supply_limit  # a sagging supply cannot give what the controller asks
+        voltage = limit if voltage > limit else (-limit if voltage < -limit else voltage)
+        d.ctrl[self._motor] = voltage
+        trace = self.trace
+        if trace is not None:
+            trace.append(d.time, force, runner.command, voltage, angle,
+                         runner.controller.in_band)
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """One safe recovery after a failed cycle."""
+
+    time: float  # s, when it began
+    cycle: int  # the evaluator's cycle index (0-based) that failed
+    reason: str  # why the cycle failed
+    action: str  # "opened" (servo to the open position, drive cut), "reset" (non-finite
+    # state: MjData reset to the open jaw first), "drive cut" (the jaw could not be servoed
+    # open in time, a reading staying broken or the force above the limit: the drive is off)
+    duration: float  # s of simulation it took
+    jaw_position: float  # m, true jaw travel at the end
+
+    def as_dict(self) -> dict:
+        return {"time_s": self.time, "cycle": self.cycle, "reason": self.reason,
+                "action": self.action, "duration_s": self.duration,
+                "jaw_position_m": self.jaw_position}
+
+
+def guarded_cycle(cycle: GripCycle, plant: Plant) -> GripCycle:
+    """``cycle`` with the travel guards set from ``plant`` where it leaves them None.
+
+    max_travel: the carriage's end stop less JAW_END_MARGIN. search_travel: the
+    jaw's contact travel plus the object's max compression (capped at
+    max_travel; max_travel alone if the object declares no max compression).
+    """
+    max_travel = cycle.max_travel
+    if max_travel is None:
+        max_travel = plant.jaw_range[1] - JAW_END_MARGIN
+    search = cycle.search_travel
+    if search is None:
+        compression = plant.config.object.max_compression
+        search = (min(plant.contact_travel + compression, max_travel)
+                  if math.isfinite(compression) else max_travel)
+    return dataclasses.replace(cycle, max_travel=max_travel, search_travel=search)
+
 
 class InStepEvaluator:
     """Grip cycles on a running MuJoCo plant, with the controller inside the step.
 
     ``with InStepEvaluator(plant=plant, rng=rng) as evaluator:`` installs the
     controller as ``mjcb_control`` (inside the plant's own ``with`` block).
+    ``faults``: a :class:`~pso_mujoco.faults.FaultInjector` to apply (None: none).
+    ``guard``: set the cycle's travel guards from the plant (:func:`guarded_cycle`).
+    A failed cycle is followed by a safe recovery (module docstring).
     """
 
     def __init__(self, *, plant: Plant, rng: np.random.Generator | None = None,
                  controller: ControllerConfig | None = None, cycle: GripCycle = GripCycle(),
-                 sensors: SensorModel = SensorModel(), check_every: float = 0.01) -> None:
+                 sensors: SensorModel = SensorModel(), check_every: float = 0.01,
+                 faults: FaultInjector | None = None, guard: bool = True) -> None:
+        if not (math.isfinite(check_every) and check_every > 0):
+            raise ValueError(f"check_every must be finite and > 0 (s), got {check_every!r}")
         self.plant = plant
-        self.cycle = cycle
+        self.cycle = guarded_cycle(cycle, plant) if guard else cycle
         drive = plant.config.drive
         config = controller or ControllerConfig(supply_voltage=drive.supply_voltage,
                                                 gear=drive.gear)
         self.controller = ScalarHybridForceController(config=config)
-        self.runner = ScalarGripCycleRunner(cycle=cycle, controller=self.controller)
-        self.control = InStepControl(plant, runner=self.runner, sensors=sensors, rng=rng)
+        self.runner = ScalarGripCycleRunner(cycle=self.cycle, controller=self.controller)
+        self.control = InStepControl(plant, runner=self.runner, sensors=sensors, rng=rng,
+                                     faults=faults)
+        self.faults = self.control.faults
         # Steps between checks for the end of the cycle (and calls of ``observe``).
         self._chunk = max(1, int(round(check_every / plant.timestep)))
         self._max_cycle_time = cycle.open_timeout + cycle.close_timeout + cycle.hold_time + 1.0
+        self._end_travel = plant.jaw_range[1] - JAW_END_MARGIN  # m, the supervisor's limit
         self.cycles_run = 0
+        self.recoveries: list[Recovery] = []
 
     def __enter__(self) -> InStepEvaluator:
         self.control.__enter__()
@@ -176,6 +275,8 @@ class InStepEvaluator:
         if self.control._stack is None:
             raise RuntimeError("run_cycle() outside 'with InStepEvaluator(...)'")
         plant, runner = self.plant, self.runner
+        if self.faults is not None:
+            self.faults.cycle_started(plant.time)
         self.controller.clear_trip()
         self.controller.set_impedance(params.m, params.b, params.k)
         warnings_before = _warning_count(plant.data)
@@ -183,23 +284,93 @@ class InStepEvaluator:
         runner.start()
         failed = ""
         while not runner.done:
-            plant.step(self._chunk)
-            if observe is not None:
-                observe()
-            if plant.time - start > self._max_cycle_time:
+            failed = self._advance(observe, warnings_before)
+            if not failed and plant.time - start > self._max_cycle_time:
                 failed = "cycle did not finish"
+            if failed:
                 break
-        if not (np.all(np.isfinite(plant.data.qpos)) and np.all(np.isfinite(plant.data.act))):
+        if not plant.state_finite and not failed.startswith("MuJoCo error"):
             failed = "non-finite state"
-        elif _warning_count(plant.data) > warnings_before:
+        elif _warning_count(plant.data) > warnings_before and not failed.startswith("MuJoCo"):
             failed = "MuJoCo warning"
         metrics = runner.metrics()
-        tripped = bool(metrics.tripped[0])
-        if tripped:
+        if bool(metrics.tripped[0]):
             failed = "force limit"
+        duration = plant.time - start
+        index = self.cycles_run
         self.cycles_run += 1
-        return CycleResult.from_metrics(metrics, params=params, failed=failed, start_time=start,
-                                        duration=plant.time - start)
+        result = CycleResult.from_metrics(metrics, params=params, failed=failed, start_time=start,
+                                          duration=duration)
+        recovery = self._recover(result.failed, index) if result.failed else ""
+        events = self.faults.drain_log() if self.faults is not None else ()
+        if recovery or events:
+            result = dataclasses.replace(result, recovery=recovery, faults=events)
+        return result
+
+    def _advance(self, observe: Callable[[], None] | None, warnings_before: int) -> str:
+        """One chunk of steps, then the supervisor's checks: "" or why the cycle fails."""
+        plant = self.plant
+        before = plant.time
+        try:
+            plant.step(self._chunk)
+        except mujoco.FatalError as error:
+            return f"MuJoCo error: {' '.join(str(error).split())}"
+        if plant.time < before:  # MuJoCo reset the data (bad qacc): keep the clock running
+            plant.data.time = before + self._chunk * plant.timestep
+        if observe is not None:
+            observe()
+        if _warning_count(plant.data) > warnings_before:
+            return "MuJoCo warning"
+        travel = plant.jaw_position
+        if not (math.isfinite(travel) and math.isfinite(plant.current)):
+            return "non-finite state"
+        if travel > self._end_travel:
+            return "travel end"
+        return ""
+
+    def _recover(self, reason: str, index: int) -> str:
+        """Bring the plant back to a safe open state after a failed cycle (module docstring)."""
+        plant, controller, runner = self.plant, self.controller, self.runner
+        start = plant.time
+        action = "opened"
+        if not plant.state_finite or reason.startswith("MuJoCo error"):
+            plant.reset_open()
+            action = "reset"
+        if action == "reset":
+            controller.reset(plant.rotor_angle)
+        runner.retreat()
+        deadline = start + self.cycle.open_timeout + 1.0  # s; a retreat ends by open_timeout
+        while True:
+            if controller.tripped or controller.diverged:
+                # Cut again (force above the limit, or a reading still broken): with the drive
+                # off the object back-drives the screw open; re-arm once per check.
+                if controller.diverged:
+                    controller.reset(plant.rotor_angle)  # drop the broken readings' trace
+                controller.clear_trip()
+                runner.retreat()
+            elif runner.done:
+                break
+            if plant.time >= deadline:
+                break
+            try:
+                plant.step(self._chunk)
+            except mujoco.FatalError:
+                break
+            if not plant.state_finite:
+                break
+        if not plant.state_finite:
+            plant.reset_open()
+            controller.reset(plant.rotor_angle)
+            action = "reset"
+        elif not runner.done or controller.tripped or controller.diverged:
+            action = "drive cut"  # the servo could not open the jaw in time: the drive is off
+        if not runner.done:  # out of time: stop here
+            runner.phase = int(Phase.DONE)
+        plant.voltage = 0.0  # open and at rest, no contact: nothing needs the drive
+        self.recoveries.append(Recovery(time=start, cycle=index, reason=reason, action=action,
+                                        duration=plant.time - start,
+                                        jaw_position=plant.jaw_position))
+        return action
 
 
 def _warning_count(data: mujoco.MjData) -> int:

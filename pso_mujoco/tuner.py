@@ -15,9 +15,11 @@ remembered best is kept (or lowered, if the fresh cycle did better), so the
 global-best ISE never increases while the environment stays the same.
 
 **Safety.** A cycle in which the force limit tripped, the state stopped being
-finite or MuJoCo raised a warning scores fitness 0 (ISE = inf); the trip is
-reported in the cycle's result and the iteration report, and the next cycle
-starts by opening the jaw.
+finite, MuJoCo raised a warning, a reading was not finite or the travel guards
+stopped the drive (no contact, travel end) scores fitness 0 (ISE = inf); the
+reason is reported in the cycle's result (``failed``, ``stopped``) and the
+iteration report. The evaluator brings the plant back to a safe open state
+(``recovery``) and learning goes on.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from typing import Protocol
 
 import numpy as np
 
+from pso_mujoco.cycle import STOP_REASONS as _STOP_REASONS
 from pso_mujoco.pso import ParticleSwarm, PSOConfig, fitness_from_cost
 
 __all__ = [
@@ -104,18 +107,25 @@ class CycleResult:
     bangbang_fraction: float  # share of force-mode time in bang-bang
     reached_band: bool
     tripped: bool  # force limit exceeded: the drive was cut
-    failed: str  # "" or why the cycle scored 0 ("force limit", "non-finite state", warning)
+    failed: str  # "" or why the cycle scored 0 ("force limit", "non-finite state", warning,
+    # or the runner's stop)
     start_time: float  # s, simulation time at the cycle's start
     duration: float  # s of simulation
+    stopped: str = ""  # the runner stopped the drive early: "no contact", "travel end",
+    # "non-finite reading" (cycle.STOP_REASONS); "" if it did not
+    recovery: str = ""  # what brought the plant back to a safe open state after a failure
+    faults: tuple[str, ...] = ()  # fault events (starts, ends) during this cycle
 
     @property
     def cost(self) -> float:
-        return math.inf if self.failed else self.ise
+        return math.inf if (self.failed or self.stopped) else self.ise
 
     @classmethod
     def from_metrics(cls, metrics, *, params: ImpedanceParams, failed: str, start_time: float,
                      duration: float, index: int = 0) -> CycleResult:
         """Entry ``index`` of a :class:`~pso_mujoco.cycle.CycleMetrics`."""
+        stop = getattr(metrics, "stop", None)
+        stopped = "" if stop is None else _STOP_REASONS[int(stop[index])]
         return cls(
             params=params, ise=float(metrics.ise[index]),
             close_ise=float(metrics.close_ise[index]),
@@ -123,8 +133,8 @@ class CycleResult:
             max_abs_error=float(metrics.max_abs_error[index]),
             bangbang_fraction=float(metrics.bangbang_fraction[index]),
             reached_band=bool(metrics.reached_band[index]),
-            tripped=bool(metrics.tripped[index]), failed=failed, start_time=start_time,
-            duration=duration,
+            tripped=bool(metrics.tripped[index]), failed=failed or stopped,
+            start_time=start_time, duration=duration, stopped=stopped,
         )
 
 

@@ -12,9 +12,33 @@ Examples:
   python scripts/grip.py --object soft
   python scripts/grip.py --object nominal --change-to soft --change-at 6
   python scripts/grip.py --object hard --controller impedance --no-video
+  python scripts/grip.py --object nominal --fault spike:load_cell:at=2.0,size=30
+  python scripts/grip.py --object my_foam.xml --fault remove:object:cycle=5,at=0,duration=3
+
+Faults (--fault, repeatable): KIND:TARGET[:key=value,...], keys at (s of simulation
+time, or s after the start of grip cycle N with cycle=N), duration (s; default to the end
+of the run, a spike: one control sample), size (unit by kind), mode (dropout):
+  noise:load_cell      white-noise burst, size = N rms
+  spike:load_cell      size = N added
+  dropout:load_cell    reading lost, mode = stale (held, default), zero or nan
+  drift:load_cell      bias drifting at size = N/s (re-zeroed at the end)
+  missed:encoder       size = encoder counts missed (2*pi/1024 rad each with ideal sensors)
+  sag:supply           supply voltage falls by size = V (the drive is clamped)
+  stiffness:object     spring object's stiffness becomes size = N/m, restored at the end
+  remove:object        the object is removed (the jaw closes on nothing), back at the end
+e.g. spike:load_cell:at=2.0,size=30,duration=0.001 or dropout:load_cell:cycle=3,at=0.8,
+duration=0.05,mode=zero. Each fault's start and end, and each safe recovery of a failed
+cycle, are in the log and in the summary's "faults" and "recoveries".
+
+User objects: --object PATH.xml loads your own object MJCF, attached at the gripper's
+object_mount like models/objects/spring_pad.xml (origin at the fixed jaw's face, the open
+jaw's face at x = 0.110 m, closing along -x); a geom touches the jaw pad when
+contype & 2 or conaffinity & 1 (spring_pad.xml: contype 2, conaffinity 1). It is validated
+before anything is written; outputs are named after the file's stem.
 
 Rendering is off-screen: MUJOCO_GL is respected if set; otherwise EGL, then OSMesa.
-Usage errors exit with code 2.
+Usage errors (bad flags, a bad fault, an invalid object file) exit with code 2 and leave
+no output.
 """
 
 from __future__ import annotations
@@ -27,8 +51,9 @@ import sys
 import tempfile
 import time
 
-# pso_mujoco.params is pure Python: importing it does not import mujoco, which must not be
-# imported before MUJOCO_GL is chosen.
+# pso_mujoco.params and pso_mujoco.faults are pure Python: importing them does not import
+# mujoco, which must not be imported before MUJOCO_GL is chosen.
+from pso_mujoco.faults import Fault
 from pso_mujoco.params import LOAD_CELL_RATING_N, OBJECTS
 
 OBJECT_NAMES = tuple(OBJECTS)
@@ -56,6 +81,20 @@ def _choice(kind: str, names: tuple[str, ...]):
         raise argparse.ArgumentTypeError(
             f"unknown {kind} {value!r}: expected one of {', '.join(names)}{hint}")
     return parse
+
+
+def _object(value: str) -> str:
+    """A built-in object's name, or the path of a user object MJCF (checked in main)."""
+    if value in OBJECT_NAMES or value.lower().endswith(".xml") or os.sep in value:
+        return value
+    return _choice("object", OBJECT_NAMES)(value)
+
+
+def _fault(value: str) -> Fault:
+    try:
+        return Fault.parse(value)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _positive_int(value: str) -> int:
@@ -97,9 +136,10 @@ def build_parser() -> Parser:
     p = Parser(prog="grip.py", description=__doc__.split("\n\n")[0],
                epilog="\n\n".join(__doc__.split("\n\n")[1:]),
                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--object", type=_choice("object", OBJECT_NAMES), default="soft",
-                   help="object to grip: soft 200 N/m, nominal 1000 N/m, hard 5000 N/m, or "
-                        "sponge (deformable, stiffening) (default: soft)")
+    p.add_argument("--object", type=_object, default="soft",
+                   help="object to grip: soft 200 N/m, nominal 1000 N/m, hard 5000 N/m, "
+                        "sponge (deformable, stiffening), or the path of your own object "
+                        "MJCF, PATH.xml (default: soft)")
     p.add_argument("--force", type=_force, default=10.0, help="force command in N (default 10)")
     p.add_argument("--iterations", type=_positive_int, default=12,
                    help="PSO iterations (default 12, the paper's optimum)")
@@ -125,6 +165,9 @@ def build_parser() -> Parser:
                    help="PSO in linear (m, b, k) like the paper, instead of log10")
     p.add_argument("--realistic-sensors", action="store_true",
                    help="load-cell noise and filter, encoder quantisation (README)")
+    p.add_argument("--fault", type=_fault, action="append", default=[], metavar="SPEC",
+                   help="inject a fault, KIND:TARGET[:key=value,...] (repeatable; see "
+                        "'Faults' below), e.g. spike:load_cell:at=2.0,size=30,duration=0.001")
     p.add_argument("--out", default="videos", help="output folder (default: videos/)")
     p.add_argument("--summary", help="summary JSON path (default: <out>/<object>.json)")
     p.add_argument("--no-video", action="store_true", help="skip the video")
@@ -147,6 +190,7 @@ def _check_writable(folder: str, what: str) -> None:
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
+    """The command line, checked without mujoco and without writing anything."""
     args = build_parser().parse_args(argv)
     if (args.change_to is None) != (args.change_at is None):
         raise UsageError("argument --change-to/--change-at: give both or neither")
@@ -156,13 +200,46 @@ def parse(argv: list[str]) -> argparse.Namespace:
     if args.change_to is not None and "sponge" in (args.object, args.change_to):
         raise UsageError("argument --change-to: the sponge cannot be swapped mid-run "
                          "(only soft, nominal and hard)")
+    if args.change_to is not None and args.object not in OBJECT_NAMES:
+        raise UsageError("argument --change-to: a user object cannot be swapped mid-run "
+                         "(only soft, nominal and hard)")
     if args.camera not in ("overview", "side", "top"):
         raise UsageError(f"argument --camera: unknown camera {args.camera!r}: expected one of "
                          "overview, side, top")
+    if args.object in OBJECT_NAMES:
+        _check_faults(args.fault, OBJECTS[args.object])
+    return args
+
+
+def _check_faults(faults: list, obj) -> None:
+    from pso_mujoco.faults import check_faults
+    from pso_mujoco.params import DEFAULT_DRIVE
+
+    try:
+        check_faults(faults, object=obj, supply_voltage=DEFAULT_DRIVE.supply_voltage)
+    except ValueError as error:
+        raise UsageError(f"argument --fault: {error}") from None
+
+
+def check_object(args: argparse.Namespace) -> None:
+    """Load and validate a user object file (imports mujoco: after the GL choice)."""
+    if args.object in OBJECT_NAMES:
+        return
+    from pso_mujoco.scene import load_user_object
+
+    try:
+        obj = load_user_object(args.object)
+    except ValueError as error:
+        raise UsageError(f"argument --object: {error}") from None
+    _check_faults(args.fault, obj)
+    args.object_name = obj.name
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """The output folders can be written (creates --out): the last check before running."""
     _check_writable(args.out, "--out")
     if args.summary:
         _check_writable(os.path.dirname(os.path.abspath(args.summary)), "--summary")
-    return args
 
 
 class ProgressBar:
@@ -195,8 +272,11 @@ def _print_table(data: dict) -> None:
     final, learning = data["final"], data["learning"]
     best = data["best"]
     settle = final["settle_time_s"]
+    stiffness = data["stiffness_N_per_m"]
     rows = [
-        ("object", f"{data['object']} ({data['stiffness_N_per_m']:g} N/m)"),
+        ("object", f"{data['object']} ("
+                   + ("stiffness not declared" if stiffness is None else f"{stiffness:g} N/m")
+                   + ")"),
         ("controller / motor", f"{data['controller']} / {data['motor']}"),
         ("best m, b, k", f"{best['m']:.4g} kg, {best['b']:.4g} N·s/m, {best['k']:.4g} N/m"),
         ("best found at iteration", str(data["best_iteration"])),
@@ -212,6 +292,12 @@ def _print_table(data: dict) -> None:
         ("video", str(data["video"])),
         ("figure", data["figure"]),
     ]
+    if data["faults"] or data["recoveries"]:
+        started = sum(f["started_s"] is not None for f in data["faults"])
+        rows.insert(-2, ("faults started / recoveries",
+                         f"{started} of {len(data['faults'])} / {len(data['recoveries'])}"))
+        if data["true_peak_force_N"] is not None:
+            rows.insert(-2, ("true peak force (faults)", f"{data['true_peak_force_N']:.2f} N"))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
@@ -227,6 +313,8 @@ def main(argv: list[str] | None = None) -> int:
                 choose_gl_backend()
             except NoGLBackendError as error:
                 raise UsageError(f"argument --no-video: {error}") from None
+        check_object(args)
+        check_outputs(args)
     except UsageError as error:
         print(f"grip.py: error: {error}", file=sys.stderr)
         return 2
@@ -241,9 +329,11 @@ def main(argv: list[str] | None = None) -> int:
         change_to=args.change_to, change_at=args.change_at, motor=args.motor,
         log_space=not args.linear_search,
         sensors=SensorModel.realistic() if args.realistic_sensors else SensorModel(),
+        faults=tuple(args.fault),
         **({"fixed": ImpedanceParams(*args.impedance)} if args.impedance else {}),
     )
-    log_path = os.path.join(args.out, f"{args.object}.log")
+    name = getattr(args, "object_name", args.object)  # a user object: its file's stem
+    log_path = os.path.join(args.out, f"{name}.log")
     with open(log_path, "w", buffering=1) as log_file:  # line-buffered: survives a crash
         def log(line: str) -> None:
             log_file.write(line + "\n")
@@ -253,6 +343,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.controller} on {args.object}: {args.iterations} iterations x "
               f"{args.particles} particles = {cycles} grip cycles, then a final grip",
               file=sys.stderr)
+        for fault in args.fault:
+            log(f"fault scheduled: {fault.spec}")
         result = run_job(config, progress=ProgressBar(), log=log, fps=args.fps)
         try:
             data = write_outputs(result, out_dir=args.out, summary_path=args.summary,

@@ -12,6 +12,8 @@ import sys
 import numpy as np
 import pytest
 
+from pso_mujoco.params import LOAD_CELL_RATING_N
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCRIPT = os.path.join(ROOT, "scripts", "grip.py")
 
@@ -19,6 +21,7 @@ SUMMARY_FIELDS = {
     "object", "stiffness_N_per_m", "force_command_N", "controller", "motor", "seed",
     "particles", "iterations", "best", "best_iteration", "best_ise_per_iteration", "final",
     "learning", "sim_time_s", "wall_time_s", "realtime_factor", "video", "figure",
+    "faults", "recoveries", "true_peak_force_N",
 }
 FINAL_FIELDS = {"ise", "settle_time_s", "overshoot_N", "steady_state_error_N", "peak_force_N"}
 
@@ -157,6 +160,16 @@ def test_rendering_failure_keeps_summary_and_figure(tmp_path, monkeypatch, capsy
         (["--width", "333"], "argument --width: expected an even number of pixels"),
         (["--camera", "front"], "argument --camera: unknown camera 'front'"),
         (["--bogus"], "unrecognized arguments: --bogus"),
+        (["--fault", "spiek:load_cell:size=3"], "argument --fault: fault 'spiek:load_cell:size=3'"
+                                                ": unknown fault kind 'spiek'"),
+        (["--fault", "spike:load_cell:at=-1,size=3"], "Fault.at must be a finite number >= 0"),
+        (["--fault", "spike"], "expected KIND:TARGET[:key=value,...]"),
+        (["--object", "sponge", "--fault", "stiffness:object:size=900"],
+         "argument --fault: fault 'stiffness:object:at=0,size=900': a stiffness change needs "
+         "a spring object"),
+        (["--fault", "sag:supply:size=30"], "a sag of 30 V must be below the 24 V supply"),
+        (["--object", "tests/data/objects/foam_block.xml", "--change-to", "soft",
+          "--change-at", "1"], "a user object cannot be swapped mid-run"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(argv, message, capsys, tmp_path):
@@ -196,8 +209,43 @@ def test_help_explains_the_flags():
     assert done.returncode == 0
     for flag in ("--object", "--force", "--iterations", "--particles", "--seed", "--controller",
                  "--change-to", "--change-at", "--motor", "--out", "--no-video", "--width",
-                 "--height", "--fps", "--summary"):
+                 "--height", "--fps", "--summary", "--fault"):
         assert flag in done.stdout
+    # The fault syntax: every kind, with its target, is documented.
+    from pso_mujoco.faults import FAULT_KINDS
+
+    for kind, (target, _) in FAULT_KINDS.items():
+        assert f"{kind}:{target}" in done.stdout
+    assert "PATH.xml" in done.stdout, "user objects are documented"
+
+
+def test_grip_with_faults_records_every_fault_and_recovery(tmp_path):
+    code = grip.main(["--object", "hard", "--iterations", "2", "--particles", "3", "--no-video",
+                      "--out", str(tmp_path), "--fault", "spike:load_cell:cycle=1,at=0.5,size=20",
+                      "--fault", "remove:object:cycle=2,at=0,duration=1"])
+    assert code == 0
+    data = json.loads((tmp_path / "hard.json").read_text())
+    _check_summary(data, object="hard", iterations=2)
+    faults = {f["fault"]: f for f in data["faults"]}
+    assert set(faults) == {"spike:load_cell:cycle=1,at=0.5,size=20",
+                           "remove:object:cycle=2,at=0,duration=1"}
+    assert all(f["started_s"] is not None and f["ended_s"] is not None for f in faults.values())
+    assert faults["remove:object:cycle=2,at=0,duration=1"]["started_in_cycle"] == 2
+    assert [r["reason"] for r in data["recoveries"]] == ["no contact"]
+    assert data["recoveries"][0]["action"] == "opened"
+    assert data["true_peak_force_N"] <= LOAD_CELL_RATING_N
+    log = (tmp_path / "hard.log").read_text()
+    for spec in faults:
+        assert f"fault {spec} started at t=" in log and f"fault {spec} ended at t=" in log
+    assert "scored 0: no contact; recovery: opened" in log
+
+
+def test_bad_fault_leaves_no_output(tmp_path, capsys):
+    out = tmp_path / "out"
+    code = grip.main(["--fault", "spike:load_cell:sise=3", "--out", str(out), "--no-video"])
+    assert code == 2
+    assert "did you mean 'size'?" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_script_names_match_the_library():
