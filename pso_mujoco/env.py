@@ -62,7 +62,7 @@ from pso_mujoco.cycle import GripCycle
 from pso_mujoco.params import LOAD_CELL_RATING_N, ObjectParams, _unknown_name_message
 from pso_mujoco.plant import NAMES, Plant
 from pso_mujoco.stepcontrol import InStepControl
-from pso_mujoco.tuner import ImpedanceParams
+from pso_mujoco.tuner import NOMINAL_OPTIMUM, ImpedanceParams
 
 __all__ = [
     "ACTIONS",
@@ -78,9 +78,8 @@ __all__ = [
 
 ACTIONS = ("voltage", "force")
 
-#: The optimum of a 12-iteration online PSO run on the nominal object (seed 0; hold ISE
-#: 0.062 N²·s there, 0.33 on soft, 0.017 on hard): fixed impedance for action="force".
-DEFAULT_IMPEDANCE = ImpedanceParams(m=0.01, b=14.0, k=2.5)
+#: Fixed impedance for action="force": the nominal object's offline optimum.
+DEFAULT_IMPEDANCE = NOMINAL_OPTIMUM
 
 #: s per episode: closing from 5 mm open to 10 N on the soft object takes about 1.3 s at
 #: full speed, which leaves time to hold the force.

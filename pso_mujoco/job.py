@@ -42,15 +42,21 @@ from pso_mujoco.pso import PSOConfig
 from pso_mujoco.scene import MOTOR_BACKENDS, resolve_object
 from pso_mujoco.sensors import SensorModel
 from pso_mujoco.stepcontrol import InStepEvaluator
-from pso_mujoco.tuner import CycleResult, ImpedanceParams, IterationReport, OnlineTuner, TunerConfig
+from pso_mujoco.tuner import (
+    NOMINAL_OPTIMUM,
+    CycleResult,
+    ImpedanceParams,
+    IterationReport,
+    OnlineTuner,
+    TunerConfig,
+)
 
 __all__ = ["CONTROLLERS", "FinalGrip", "JobConfig", "JobResult", "run_job", "write_outputs"]
 
 CONTROLLERS = ("hybrid", "impedance", "fixed")
 
-#: The fixed (non-adaptive) controller's default: the nominal object's offline optimum
-#: (tests/data/reference_optimum.json, rounded).
-DEFAULT_FIXED = ImpedanceParams(m=0.01, b=15.4, k=5.4)
+#: The fixed (non-adaptive) controller's default.
+DEFAULT_FIXED = NOMINAL_OPTIMUM
 
 
 @dataclass(frozen=True)

@@ -136,6 +136,11 @@ class InStepControl:
         if stack is not None:
             stack.close()
 
+    @property
+    def active(self) -> bool:
+        """True inside the ``with`` block, while the handler is installed."""
+        return self._stack is not None
+
     def record(self, capacity: int) -> Trace:
         """Start recording every control tick into a new bounded trace."""
         self.trace = Trace(capacity)
@@ -272,7 +277,7 @@ class InStepEvaluator:
         ``observe()`` is called every ``check_every`` seconds of simulation (to take
         video frames, for instance).
         """
-        if self.control._stack is None:
+        if not self.control.active:
             raise RuntimeError("run_cycle() outside 'with InStepEvaluator(...)'")
         plant, runner = self.plant, self.runner
         if self.faults is not None:

@@ -39,6 +39,7 @@ __all__ = [
     "CycleResult",
     "ImpedanceParams",
     "IterationReport",
+    "NOMINAL_OPTIMUM",
     "OnlineTuner",
     "TunerConfig",
 ]
@@ -65,6 +66,11 @@ class ImpedanceParams:
 
     def as_tuple(self) -> tuple[float, float, float]:
         return (self.m, self.b, self.k)
+
+
+#: The nominal object's offline optimum (tests/data/reference_optimum.json, rounded): the
+#: non-adaptive controller's default in grip.py and the dm_control environment's.
+NOMINAL_OPTIMUM = ImpedanceParams(m=0.01, b=15.4, k=5.4)
 
 
 @dataclass(frozen=True)
