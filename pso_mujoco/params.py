@@ -40,7 +40,7 @@ def _require_positive(argument: str, value: float, unit: str = "") -> None:
 
 
 def _unknown_name_message(argument: str, value: object, allowed) -> str:
-    names = sorted(allowed)
+    names = list(allowed)  # in the order given: the natural one (soft, nominal, hard...)
     close = difflib.get_close_matches(str(value), names, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     return f"unknown {argument} {value!r}: expected one of {', '.join(names)}{hint}"

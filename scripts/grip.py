@@ -44,12 +44,13 @@ no output.
 from __future__ import annotations
 
 import argparse
-import difflib
 import math
 import os
 import sys
 import tempfile
 import time
+
+from pso_mujoco.cliargs import choice, positive_int
 
 # pso_mujoco.params and pso_mujoco.faults are pure Python: importing them does not import
 # mujoco, which must not be imported before MUJOCO_GL is chosen.
@@ -72,22 +73,11 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _choice(kind: str, names: tuple[str, ...]):
-    def parse(value: str) -> str:
-        if value in names:
-            return value
-        close = difflib.get_close_matches(value, names, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise argparse.ArgumentTypeError(
-            f"unknown {kind} {value!r}: expected one of {', '.join(names)}{hint}")
-    return parse
-
-
 def _object(value: str) -> str:
     """A built-in object's name, or the path of a user object MJCF (checked in main)."""
     if value in OBJECT_NAMES or value.lower().endswith(".xml") or os.sep in value:
         return value
-    return _choice("object", OBJECT_NAMES)(value)
+    return choice("object", OBJECT_NAMES)(value)
 
 
 def _fault(value: str) -> Fault:
@@ -95,16 +85,6 @@ def _fault(value: str) -> Fault:
         return Fault.parse(value)
     except ValueError as error:
         raise argparse.ArgumentTypeError(str(error)) from None
-
-
-def _positive_int(value: str) -> int:
-    try:
-        number = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value!r}") from None
-    if number < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {number}")
-    return number
 
 
 def _force(value: str) -> float:
@@ -141,24 +121,24 @@ def build_parser() -> Parser:
                         "sponge (deformable, stiffening), or the path of your own object "
                         "MJCF, PATH.xml (default: soft)")
     p.add_argument("--force", type=_force, default=10.0, help="force command in N (default 10)")
-    p.add_argument("--iterations", type=_positive_int, default=12,
+    p.add_argument("--iterations", type=positive_int, default=12,
                    help="PSO iterations (default 12, the paper's optimum)")
-    p.add_argument("--particles", type=_positive_int, default=24,
+    p.add_argument("--particles", type=positive_int, default=24,
                    help="PSO particles, one grip cycle each per iteration (default 24)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--controller", type=_choice("controller", CONTROLLER_NAMES),
+    p.add_argument("--controller", type=choice("controller", CONTROLLER_NAMES),
                    default="hybrid",
                    help="hybrid: bang-bang + PSO-tuned impedance (the paper); impedance: the same "
                         "without bang-bang; fixed: no tuning, the nominal optimum (m, b, k) "
                         "(default: hybrid)")
     p.add_argument("--impedance", type=float, nargs=3, metavar=("M", "B", "K"),
                    help="(m, b, k) of the fixed controller (default: 0.01 15.4 5.4)")
-    p.add_argument("--change-to", type=_choice("object", OBJECT_NAMES), metavar="OBJECT",
+    p.add_argument("--change-to", type=choice("object", OBJECT_NAMES), metavar="OBJECT",
                    help="swap in this spring object mid-run (the paper's 1000 -> 200 N/m change "
                         "is --object nominal --change-to soft)")
     p.add_argument("--change-at", type=int, metavar="ITERATION",
                    help="iteration (0-based) before which the object changes")
-    p.add_argument("--motor", type=_choice("motor", MOTOR_NAMES), default="callback",
+    p.add_argument("--motor", type=choice("motor", MOTOR_NAMES), default="callback",
                    help="callback: electrical dynamics in mjcb_act_dyn; native: MuJoCo's "
                         "<dcmotor> (default: callback)")
     p.add_argument("--linear-search", action="store_true",
@@ -174,7 +154,7 @@ def build_parser() -> Parser:
     p.add_argument("--width", type=_even_size(1280), default=640, help="video width (default 640)")
     p.add_argument("--height", type=_even_size(720), default=360,
                    help="video height (default 360)")
-    p.add_argument("--fps", type=_positive_int, default=30, help="video frame rate (default 30)")
+    p.add_argument("--fps", type=positive_int, default=30, help="video frame rate (default 30)")
     p.add_argument("--camera", default="overview", help="scene camera: overview, side or top")
     return p
 

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pso_mujoco.cliargs import positive_int
 from pso_mujoco.control import ControllerConfig
 from pso_mujoco.cycle import GripCycle
 from pso_mujoco.paper_plant import (
@@ -708,26 +709,16 @@ def write_report(results: list[dict], settings: Settings, wall: float) -> Path:
 
 
 # --- command line ---------------------------------------------------------------------------
-def _positive_int(value: str) -> int:
-    try:
-        number = int(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value!r}") from None
-    if number < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {number}")
-    return number
-
-
 def parse(argv: list[str] | None) -> tuple[Settings, Path | None, Path | None]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog="\n".join(__doc__.splitlines()[1:]))
-    parser.add_argument("--seeds", type=_positive_int, help="seeds per experiment (10)")
-    parser.add_argument("--iterations", type=_positive_int, help="PSO iterations (12)")
-    parser.add_argument("--particles", type=_positive_int, help="swarm size (24)")
-    parser.add_argument("--adapt-iterations", type=_positive_int,
+    parser.add_argument("--seeds", type=positive_int, help="seeds per experiment (10)")
+    parser.add_argument("--iterations", type=positive_int, help="PSO iterations (12)")
+    parser.add_argument("--particles", type=positive_int, help="swarm size (24)")
+    parser.add_argument("--adapt-iterations", type=positive_int,
                         help="re-tuning iterations after each change (8)")
-    parser.add_argument("--processes", type=_positive_int, help="worker processes (2)")
+    parser.add_argument("--processes", type=positive_int, help="worker processes (2)")
     parser.add_argument("--quick", action="store_true",
                         help="tiny settings (1 seed, 3 particles, 2 iterations): a smoke run")
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent.parent

@@ -1,0 +1,34 @@
+"""argparse value types shared by the command-line tools in scripts/.
+
+Pure Python, no mujoco import: scripts/grip.py parses its arguments before it
+chooses MUJOCO_GL, which must happen before mujoco is imported.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+
+from pso_mujoco.params import _unknown_name_message
+
+__all__ = ["choice", "positive_int"]
+
+
+def positive_int(value: str) -> int:
+    """An integer >= 1."""
+    try:
+        number = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value!r}") from None
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {number}")
+    return number
+
+
+def choice(kind: str, names: Sequence[str]) -> Callable[[str], str]:
+    """One of ``names``, with "did you mean" on a typo."""
+    def parse(value: str) -> str:
+        if value in names:
+            return value
+        raise argparse.ArgumentTypeError(_unknown_name_message(kind, value, names))
+    return parse
