@@ -35,11 +35,13 @@ bit-identical at any thread count, whatever else shares the batch
 (tests/test_batch.py). With sensor noise the draws are shared among the
 copies, so results then agree in distribution only.
 
-**Against online mode** (nominal object, the nominal optimum, 1 s hold;
-tests do not pin these): the hold ISE is 0.0656 N²·s from the open state,
-0.0638 from the held state, 0.0636 online with the native motor and 0.0622
-online with the Python motor callback. The start state and the backend move
-the ISE by a few per cent; the sampling below by under 0.5 %.
+**Against online mode.** The same parameters do not score exactly alike: the
+start state, the motor backend and the sampling below move the hold ISE by a
+few per cent (nominal object, nominal optimum: 0.0620 N²·s from the open
+state, 0.0603 from the held state, 0.0630 online, 0.0643 online with the
+native motor, when this was written; scripts/bench.py reports the first three
+in docs/performance.md). Batch mode ranks particles for offline studies; the
+paper's experiment is online mode.
 
 **Sampling.** After a batch call the sensors describe the state at the start
 of its last physics step (as after ``mj_step``), so both readings a tick uses
@@ -60,6 +62,7 @@ its own (``object="sponge"``), with one object for all simulations.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -80,9 +83,10 @@ from pso_mujoco.params import (
     SimParams,
     object_params,
 )
-from pso_mujoco.plant import NAMES
+from pso_mujoco.plant import NAMES, Plant
 from pso_mujoco.scene import SceneConfig, load_model
 from pso_mujoco.sensors import SensorModel, Sensors
+from pso_mujoco.stepcontrol import guarded_cycle
 from pso_mujoco.tuner import CycleResult, ImpedanceParams
 
 __all__ = ["BatchEvaluator", "StartState", "run_sequential", "start_state"]
@@ -92,8 +96,11 @@ __all__ = ["BatchEvaluator", "StartState", "run_sequential", "start_state"]
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 _OPENING, _DONE = int(Phase.OPENING), int(Phase.DONE)
-_METRICS = ("ise", "close_ise", "peak_force", "max_abs_error", "bangbang_fraction",
-            "reached_band", "tripped")
+_METRICS = tuple(field.name for field in dataclasses.fields(CycleMetrics))
+
+#: s of simulation between the supervisor's looks at MuJoCo's warning counters (as
+#: InStepEvaluator's default check_every): a simulation that warned stops there.
+WARNING_CHECK = 0.01
 
 
 class _Layout:
@@ -107,6 +114,7 @@ class _Layout:
                 f"({model.opt.timestep} s), got {config.control_period!r} s"
             )
         self.ratio = int(round(ratio))  # physics steps per control tick
+        self.check = max(1, int(round(WARNING_CHECK / config.control_period)))  # ticks
         self.force = int(model.sensor_adr[model.sensor(NAMES.load_cell).id])
         self.angle = int(model.sensor_adr[model.sensor(NAMES.encoder).id])
         self.motor = int(model.actuator(NAMES.motor).id)
@@ -172,13 +180,17 @@ def _controller_arrays(controller: HybridForceController) -> dict[str, np.ndarra
 def _sequential_cycle(model: mujoco.MjModel, data: mujoco.MjData, runner: GripCycleRunner,
                       layout: _Layout, *, max_ticks: int, until: Callable[[], bool],
                       noise: Sensors | None = None,
-                      trace: list[tuple[float, float, float]] | None = None) -> bool:
-    """Tick and step one plant until ``until()`` holds after a tick; False if out of ticks.
+                      trace: list[tuple[float, float, float]] | None = None
+                      ) -> tuple[bool, int]:
+    """Tick and step one plant until ``until()`` holds after a tick.
 
     Each tick reads the load cell and the encoder, runs the controller and the
-    cycle, writes the voltage and steps one control period.
+    cycle, writes the voltage and steps one control period. Every
+    :data:`WARNING_CHECK` seconds a MuJoCo warning stops the cycle. Returns
+    whether ``until()`` came true, and the number of control periods stepped.
     """
-    for _ in range(max_ticks):
+    warnings_before = _warning_counts(_warning_array(data))
+    for index in range(max_ticks):
         force, angle = data.sensordata[layout.force], data.sensordata[layout.angle]
         if noise is not None:
             force, angle = noise.sample(force, angle)
@@ -187,10 +199,12 @@ def _sequential_cycle(model: mujoco.MjModel, data: mujoco.MjData, runner: GripCy
             trace.append((float(np.ravel(force)[0]), float(np.ravel(angle)[0]),
                           float(voltage[0])))
         if until():
-            return True
+            return True, index
+        if index % layout.check == 0 and _warning_counts(_warning_array(data)) > warnings_before:
+            return False, index  # MuJoCo warned (and may have reset the data): stop here
         data.ctrl[layout.motor] = voltage[0]
         mujoco.mj_step(model, data, nstep=layout.ratio)
-    return False
+    return False, max_ticks
 
 
 def start_state(model: mujoco.MjModel, *, cycle: GripCycle = GripCycle(),
@@ -260,10 +274,9 @@ def run_sequential(params: ImpedanceParams, *, start: StartState,
     control.set_impedance(params.m, params.b, params.k)
     runner.start()
     warnings_before = _warning_counts(_warning_array(data))
-    finished = _sequential_cycle(model, data, runner, layout,
-                                 max_ticks=_max_ticks(cycle, config),
-                                 until=lambda: bool(runner.done[0]), noise=noise,
-                                 trace=trace)
+    finished, ticks = _sequential_cycle(
+        model, data, runner, layout, max_ticks=_max_ticks(cycle, config),
+        until=lambda: bool(runner.done[0]), noise=noise, trace=trace)
     state = np.empty(mujoco.mj_stateSize(model, STATE))
     mujoco.mj_getState(model, data, state, STATE)
     metrics = runner.metrics()
@@ -272,7 +285,7 @@ def run_sequential(params: ImpedanceParams, *, start: StartState,
                       tripped=bool(metrics.tripped[0]))
     return CycleResult.from_metrics(metrics, params=params, failed=failed,
                                     start_time=start.time,
-                                    duration=float(data.time) - start.time)
+                                    duration=ticks * config.control_period)
 
 
 def _warning_array(data: mujoco.MjData) -> np.ndarray:
@@ -294,7 +307,6 @@ class _Lanes:
         self.force = sensordata[:, layout.force]
         self.angle = sensordata[:, layout.angle]
         self.ctrl = batch.bind("ctrl")[:, layout.motor]  # a view of the state rows
-        self.time = batch.bind("time")
         self.spring = None
         if spring >= 0:  # per-simulation object: expanded once, written at every call
             dof = int(model.jnt_dofadr[spring])
@@ -306,9 +318,12 @@ class _Lanes:
         self.finished = np.zeros(n, dtype=bool)
         self.captured = np.zeros(n, dtype=bool)
         self.errored = np.zeros(n, dtype=bool)
-        self.end_time = np.zeros(n)
-        self.results = {name: np.zeros(n, dtype=bool if name in ("reached_band", "tripped")
-                                       else float) for name in _METRICS}
+        self.end_tick = np.zeros(n, dtype=np.int64)  # control periods stepped
+        template = self.runner.metrics()  # the fields and dtypes to capture
+        self.results = {name: np.zeros_like(getattr(template, name)) for name in _METRICS
+                        if getattr(template, name) is not None}
+        self.warnings = np.zeros(n, dtype=np.int64)  # MuJoCo warnings, refreshed by checks
+        self.warned = np.zeros(n, dtype=bool)
 
     def set_objects(self, objects: Sequence[ObjectParams]) -> None:
         stiffness, damping, travel = self.spring
@@ -316,12 +331,12 @@ class _Lanes:
         damping[:] = [obj.damping for obj in objects]  # N·s/m
         travel[:] = [(-obj.max_compression, self.free_play) for obj in objects]  # m
 
-    def capture(self, newly: np.ndarray) -> None:
-        """Freeze the metrics of the simulations whose cycles just ended."""
+    def capture(self, newly: np.ndarray, tick: int) -> None:
+        """Freeze the metrics of the simulations whose cycles ended at ``tick``."""
         metrics = self.runner.metrics()
-        for name in _METRICS:
-            self.results[name][newly] = getattr(metrics, name)[newly]
-        self.end_time[newly] = self.time[newly]
+        for name, values in self.results.items():
+            values[newly] = getattr(metrics, name)[newly]
+        self.end_tick[newly] = tick
         self.captured |= newly
 
 
@@ -343,13 +358,18 @@ class BatchEvaluator:
     ``warm_up`` chooses the start (:func:`start_state`): None, the open state;
     parameters, the held state after one cycle with them. ``rng`` is needed
     only when ``sensors`` adds noise. :attr:`start` is the start state.
+    ``guard`` sets the cycle's travel guards from the evaluator's object
+    (:func:`~pso_mujoco.stepcontrol.guarded_cycle`), as online; :attr:`cycle` is
+    the cycle as run, the one to give :func:`run_sequential`. A failed cycle needs
+    no recovery: the next one starts from the start state again.
     """
 
     def __init__(self, *, object: str | ObjectParams = "nominal", threads: int = 1,
                  controller: ControllerConfig | None = None, cycle: GripCycle = GripCycle(),
                  sensors: SensorModel = SensorModel(), rng: np.random.Generator | None = None,
-                 warm_up: ImpedanceParams | None = None, motor_params: MotorParams = TABLE_I,
-                 drive: DriveParams = DEFAULT_DRIVE, sim: SimParams = DEFAULT_SIM) -> None:
+                 warm_up: ImpedanceParams | None = None, guard: bool = True,
+                 motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
+                 sim: SimParams = DEFAULT_SIM) -> None:
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(
                 f"threads (the batch's thread pool, caller included) must be an int >= 1, "
@@ -362,17 +382,20 @@ class BatchEvaluator:
         self.scene = SceneConfig.make(object=object, motor="native", motor_params=motor_params,
                                       drive=drive, sim=sim)
         self.threads = threads
-        self.cycle = cycle
         self.sensors = sensors
         self.rng = rng
         self.config = controller or _default_controller(drive)
-        self.model = load_model(self.scene)
+        plant = Plant(self.scene)  # never entered: the compiled model and its geometry
+        self.model = plant.model
+        # The cycle as run: travel guards from the evaluator's object, as InStepEvaluator.
+        self.cycle = guarded_cycle(cycle, plant) if guard else cycle
         self._layout = _Layout(self.model, self.config)
         self._spring = (self.model.joint(NAMES.object_spring).id
                         if self.scene.object.kind == "spring" else -1)
-        self.start = start_state(self.model, cycle=cycle, controller=self.config,
+        self.object = self.scene.object  # what the simulations grip unless told otherwise
+        self.start = start_state(self.model, cycle=self.cycle, controller=self.config,
                                  warm_up=warm_up)
-        self._max_ticks = _max_ticks(cycle, self.config)
+        self._max_ticks = _max_ticks(self.cycle, self.config)
         self._lanes: dict[int, _Lanes] = {}
         self.cycles_run = 0
         self._sim_time = 0.0
@@ -387,6 +410,20 @@ class BatchEvaluator:
     def close(self) -> None:
         """Drop the batches and their thread pools (they are rebuilt if used again)."""
         self._lanes.clear()
+
+    def swap_object(self, object: str | ObjectParams) -> None:
+        """Grip another spring object from the next call on, as :meth:`Plant.swap_object`.
+
+        The start state stays: the open state does not touch the object; a held
+        state then meets the new object mid-grip, as a swap does online.
+        """
+        new = object if isinstance(object, ObjectParams) else object_params(object)
+        if new.kind != "spring" or self._spring < 0:
+            raise ValueError(
+                f"swap_object: {self.object.name!r} ({self.object.kind}) -> {new.name!r} "
+                f"({new.kind}): only spring objects can be swapped in (make a new evaluator)"
+            )
+        self.object = new
 
     # --- protocol ------------------------------------------------------------------------
     @property
@@ -404,7 +441,7 @@ class BatchEvaluator:
         """One grip cycle per entry of ``params``, all at once, each from the start state.
 
         ``objects`` (spring objects, one per entry) gives each simulation its own
-        object; by default all grip the evaluator's object.
+        object; by default all grip the evaluator's :attr:`object`.
         """
         params = self._check_params(params)
         resolved = self._check_objects(objects, len(params))
@@ -412,7 +449,7 @@ class BatchEvaluator:
         if resolved is not None:
             lanes.set_objects(resolved)
         elif lanes.spring is not None:
-            lanes.set_objects([self.scene.object] * lanes.n)
+            lanes.set_objects([self.object] * lanes.n)
         results = self._run(lanes, params)
         self.cycles_run += len(results)
         self._sim_time += sum(result.duration for result in results)
@@ -474,6 +511,7 @@ class BatchEvaluator:
         """Every simulation and the controller to the start state; the cycles started."""
         batch, controller = lanes.batch, lanes.controller
         batch.state[:] = self.start.physics
+        batch.warning[...] = 0  # a reset leaves a count of 1: only a count from 0 shows it
         try:
             batch.forward()
         except ValueError as err:
@@ -499,23 +537,31 @@ class BatchEvaluator:
         noise = self._begin(lanes, params)
         batch = lanes.batch
         start = self.start.time
-        warnings_before = _warning_counts(batch.warning)
+        warnings_before = _warning_counts(batch.warning)  # zero: _begin cleared them
         errors: dict[int, str] = {}
         # Locals for the loop: no attribute chains, no allocation per tick.
         step, tick, sample = batch.step, lanes.runner.tick, None if noise is None else noise.sample
         force, angle, ctrl = lanes.force, lanes.angle, lanes.ctrl
         phase, finished, errored = lanes.runner.phase, lanes.finished, lanes.errored
-        equal, count, copyto, ratio, n = np.equal, np.count_nonzero, np.copyto, \
-            self._layout.ratio, lanes.n
-        ids, ndone = None, 0
-        for _ in range(self._max_ticks):
+        counters, warnings, warned = batch.warning[..., 1], lanes.warnings, lanes.warned
+        equal, count, copyto, add, greater = (np.equal, np.count_nonzero, np.copyto,
+                                              np.add.reduce, np.greater)
+        ratio, check, n = self._layout.ratio, self._layout.check, lanes.n
+        ids, ndone, stopped = None, 0, False
+        for index in range(self._max_ticks):
             voltage = tick(force, angle) if sample is None else tick(*sample(force, angle))
             equal(phase, _DONE, out=finished)
-            if errors:
+            if index % check == 0:  # the supervisor: a simulation that warned stops
+                add(counters, axis=1, out=warnings)
+                greater(warnings, warnings_before, out=warned)
+                if warned.any():
+                    errored |= warned
+                    stopped = True
+            if stopped:
                 finished |= errored
             done = count(finished)
             if done != ndone:  # some cycles ended: freeze them, step only the others
-                lanes.capture(finished & ~lanes.captured)
+                lanes.capture(finished & ~lanes.captured, index)
                 ndone = done
                 if done == n:
                     break
@@ -527,6 +573,7 @@ class BatchEvaluator:
                 for sim in err.ids:
                     errors[int(sim)] = batch.error(int(sim))
                 errored[err.ids] = True
+                stopped = True
         return self._results(lanes, params, start=start, warnings_before=warnings_before,
                              errors=errors)
 
@@ -534,10 +581,10 @@ class BatchEvaluator:
                  warnings_before: np.ndarray, errors: dict[int, str]) -> list[CycleResult]:
         unfinished = ~lanes.captured
         if unfinished.any():  # out of ticks: measure them as they stand
-            lanes.capture(unfinished)
+            lanes.capture(unfinished, self._max_ticks)
         finite = np.all(np.isfinite(lanes.batch.state), axis=1)
         warned = _warning_counts(lanes.batch.warning) > warnings_before
-        values = lanes.results
+        values, period = lanes.results, self.config.control_period
         metrics = CycleMetrics(**{name: values[name] for name in _METRICS})
         results = []
         for i, item in enumerate(params):
@@ -546,5 +593,5 @@ class BatchEvaluator:
                               tripped=bool(values["tripped"][i]))
             results.append(CycleResult.from_metrics(
                 metrics, params=item, failed=failed, start_time=start,
-                duration=float(lanes.end_time[i]) - start, index=i))
+                duration=float(lanes.end_tick[i] * period), index=i))
         return results

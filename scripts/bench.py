@@ -107,7 +107,8 @@ class Workload:
 def workload() -> Workload:
     evaluator = BatchEvaluator(object=OBJECT)
     trace: list[tuple[float, float, float]] = []
-    run_sequential(OPTIMUM, start=evaluator.start, object=OBJECT, trace=trace)
+    run_sequential(OPTIMUM, start=evaluator.start, object=OBJECT, cycle=evaluator.cycle,
+                   trace=trace)
     force, angle, voltage = (np.array(column) for column in zip(*trace, strict=True))
     ratio = int(round(evaluator.config.control_period / evaluator.model.opt.timestep))
     return Workload(start=evaluator.start.physics, force=force, angle=angle,
@@ -230,9 +231,11 @@ def tuning(size: Size, work: Workload) -> dict:
 
     with Plant.make(object=OBJECT) as plant, InStepEvaluator(plant=plant) as evaluator:
         out["online"] = tune(evaluator, TunerConfig(pso=pso))
-    for name, reevaluate in (("batch", True), ("batch_no_reevaluation", False)):
-        with BatchEvaluator(object=OBJECT, threads=2) as evaluator:
-            out[name] = tune(evaluator, TunerConfig(pso=pso, reevaluate_best=reevaluate))
+    for threads in (1, 2):
+        for name, reevaluate in (("batch", True), ("batch_no_reevaluation", False)):
+            with BatchEvaluator(object=OBJECT, threads=threads) as evaluator:
+                out[f"{name}_{threads}"] = tune(
+                    evaluator, TunerConfig(pso=pso, reevaluate_best=reevaluate))
     return out
 
 
@@ -274,15 +277,19 @@ def targets(results: dict) -> list[dict]:
         ratio = (results["batch"][threads]["us_per_sim_step"]
                  / results["rollout"][threads]["us_per_sim_step"])
         rows.append({"target": f"batch <= {TARGET_BATCH_OVER_ROLLOUT:g}x the rollout limit per "
-                               f"sim-step ({threads} thread{'s' if threads == '2' else ''})",
+                               f"sim-step ({_threads(threads)})",
                      "measured": f"{ratio:.2f}x", "pass": ratio <= TARGET_BATCH_OVER_ROLLOUT})
-    for name in ("batch", "batch_no_reevaluation"):
-        wall = results["tuning"][name]["wall_s"]
-        label = "" if name == "batch" else ", best not re-run"
-        rows.append({"target": f"paper-size tuning in batch mode < {TARGET_TUNING_WALL:g} s "
-                               f"wall on 2 cores{label}",
+    size = f"{results['tuning']['particles']}×{results['tuning']['iterations']}"
+    for threads in ("1", "2"):
+        wall = results["tuning"][f"batch_{threads}"]["wall_s"]
+        rows.append({"target": f"paper-size tuning ({size}) in batch mode < "
+                               f"{TARGET_TUNING_WALL:g} s wall on 2 cores ({_threads(threads)})",
                      "measured": f"{wall:.1f} s", "pass": wall < TARGET_TUNING_WALL})
     return rows
+
+
+def _threads(threads: str) -> str:
+    return f"{threads} thread" + ("s" if threads != "1" else "")
 
 
 def markdown(report: dict) -> str:
@@ -330,10 +337,13 @@ def markdown(report: dict) -> str:
         f"{py[n]:.0f} µs |",
         f"| tuning {t['particles']}×{t['iterations']}, online | {t['online']['wall_s']:.1f} s "
         f"(best ISE {t['online']['best_ise']:.4f} N²·s) |",
-        f"| tuning {t['particles']}×{t['iterations']}, batch, 2 threads | "
-        f"{t['batch']['wall_s']:.1f} s (best ISE {t['batch']['best_ise']:.4f} N²·s) |",
-        f"| tuning {t['particles']}×{t['iterations']}, batch, 2 threads, best not re-run | "
-        f"{t['batch_no_reevaluation']['wall_s']:.1f} s |",
+    ]
+    for threads in ("1", "2"):
+        done, plain = t[f"batch_{threads}"], t[f"batch_no_reevaluation_{threads}"]
+        lines.append(f"| tuning {t['particles']}×{t['iterations']}, batch, {_threads(threads)}: "
+                     f"best re-run each iteration / not re-run | {done['wall_s']:.1f} s / "
+                     f"{plain['wall_s']:.1f} s (best ISE {done['best_ise']:.4f} N²·s) |")
+    lines += [
         f"| hold ISE of the nominal optimum: online / batch (open start) / batch (held start) | "
         f"{r['online']['ise_optimum']:.4f} / {b['ise_optimum']:.4f} / "
         f"{b['ise_optimum_held']:.4f} N²·s |",
@@ -357,20 +367,31 @@ def bounds(report: dict) -> list[str]:
     r = report["results"]
     n = r["batch"]["particles"]
     py = r["python_tick"]["us_per_tick"][str(n)]
-    physics_tick = {t: r["rollout"][t]["us_per_sim_step"] * 2 * n for t in ("1", "2")}
+    tick = {t: r["batch"][t]["us_per_tick"] for t in ("1", "2")}
+    physics = {t: r["rollout"][t]["us_per_sim_step"] * 2 * n for t in ("1", "2")}
     return [
-        f"- **Batch mode** pays, per control tick, the physics of {n} simulations × 2 steps "
-        f"(about {physics_tick['1']:.0f} µs on 1 thread, {physics_tick['2']:.0f} µs on 2, at "
-        f"the rollout rate) plus one Python tick of the vectorised controller and grip cycle "
-        f"({py:.0f} µs, whatever n is: some 90 numpy calls on arrays of {n}, most of them "
-        "allocating temporaries inside `HybridForceController.update` and "
-        "`GripCycleRunner.tick`). The Python tick does not shrink with threads, so the 2-thread "
-        "ratio to the rollout limit is bounded by (physics/2 + Python) / (physics/2). The "
-        "evaluator's own loop adds about 2 µs per tick and allocates nothing.",
-        "- **Re-running the best** (TunerConfig.reevaluate_best) is a batch of one: a full cycle "
-        "at the Python tick rate, 11 times in a 12-iteration tuning. In batch mode it repeats "
-        "the remembered cost exactly (every cycle starts from the same state), so it buys "
-        "nothing unless the caller changes the object between iterations.",
+        f"- **Batch mode, per control tick** (1 ms, 2 physics steps of {n} simulations): "
+        f"{tick['1']:.0f} µs on 1 thread and {tick['2']:.0f} µs on 2. At the rollout rate the "
+        f"physics alone would take {physics['1']:.0f} µs and {physics['2']:.0f} µs; the "
+        f"vectorised controller and grip cycle take {py:.0f} µs of Python whatever n is "
+        "(some 90 numpy calls on arrays of n inside `HybridForceController.update` and "
+        "`GripCycleRunner.tick`: numpy's per-call overhead, not allocation, sets it; an "
+        "allocation-free prototype of the two, bit-identical, saved about 15 %). The "
+        "evaluator's own loop adds "
+        "a few µs and allocates nothing. The Python tick does not shrink with threads, so "
+        "the 2-thread ratio to the rollout limit is at least (physics/2 + Python) / "
+        "(physics/2).",
+        "- **Two threads** help only when the second core is idle: a batch call per tick "
+        f"({r['python_tick']['ticks']} per nominal cycle) wakes and joins the pool's other "
+        "thread each time, while "
+        "mujoco.rollout makes one call per trajectory. When another job holds the second core "
+        "of this shared machine (load above 1), the 2-thread batch is no faster than the "
+        "1-thread one, and often slower (measured at loads of 1.3 to 1.8 while developing).",
+        "- **Re-running the best** (TunerConfig.reevaluate_best, the default) is a batch of one "
+        "per iteration: a full cycle at the Python tick rate, 11 times in a 12-iteration "
+        "tuning. In batch mode it repeats the remembered cost exactly (every cycle starts from "
+        "the same state), so it buys nothing unless the object changes between iterations; "
+        "run inside the swarm's batch it would cost 1/24 of an iteration.",
         "- **Online mode** runs the scalar controller inside `mjcb_control` and the motor in a "
         "Python `mjcb_act_dyn`: two Python calls per physics step, on one core.",
         "- **The rollout limit** is MuJoCo alone: the same trajectory open-loop, no Python "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 from pso_mujoco.batch import BatchEvaluator, run_sequential
 from pso_mujoco.control import ControllerConfig
 from pso_mujoco.cycle import GripCycle
-from pso_mujoco.params import DEFAULT_DRIVE
+from pso_mujoco.params import DEFAULT_DRIVE, object_params
 from pso_mujoco.plant import Plant
 from pso_mujoco.pso import PSOConfig
 from pso_mujoco.sensors import SensorModel
@@ -26,18 +27,14 @@ PARTICLES = [
     ImpedanceParams(m=100.0, b=500.0, k=900.0),
 ]
 
-FLOAT_FIELDS = ("ise", "close_ise", "peak_force", "max_abs_error", "bangbang_fraction",
-                "start_time", "duration")
-EXACT_FIELDS = ("params", "reached_band", "tripped", "failed")
-
-
 def _assert_same(batch: CycleResult, sequential: CycleResult) -> None:
-    """The batch result is the sequential one: floats within 1e-9, the rest exactly."""
-    for name in FLOAT_FIELDS:
-        got, want = getattr(batch, name), getattr(sequential, name)
-        assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-12), (name, got, want)
-    for name in EXACT_FIELDS:
-        assert getattr(batch, name) == getattr(sequential, name), name
+    """The batch result is the sequential one: every float within 1e-9, the rest exactly."""
+    for field in dataclasses.fields(CycleResult):
+        got, want = getattr(batch, field.name), getattr(sequential, field.name)
+        if isinstance(want, float):
+            assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-12), (field.name, got, want)
+        else:
+            assert got == want, (field.name, got, want)
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +47,7 @@ def test_batch_equals_sequential_per_particle(evaluator):
     assert len(results) == len(PARTICLES)
     for params, result in zip(PARTICLES, results, strict=True):
         reference = run_sequential(params, start=evaluator.start, object="nominal",
-                                   cycle=CYCLE)
+                                   cycle=evaluator.cycle)
         assert reference.failed == "" and reference.reached_band
         _assert_same(result, reference)
     # The particles really differ, so a batch that mixed them up would fail above.
@@ -64,15 +61,27 @@ def test_per_simulation_objects_match_their_own_models(evaluator):
         # The reference compiles that object's own model: the per-simulation fields
         # written into the nominal batch must give exactly its physics.
         _assert_same(result, run_sequential(params, start=evaluator.start,
-                                            object=name, cycle=CYCLE))
+                                            object=name, cycle=evaluator.cycle))
     assert soft.ise > 2 * hard.ise  # the speed-limited soft object scores far worse
     # The soft cycle closes longer: the hard simulation finished first and was frozen.
     assert soft.duration > hard.duration + 0.1
     # A later call of the same size without objects grips the evaluator's object again.
     nominal = run_sequential(params, start=evaluator.start, object="nominal",
-                             cycle=CYCLE)
+                             cycle=evaluator.cycle)
     for result in evaluator.run_cycles([params, params]):
         _assert_same(result, nominal)
+
+
+def test_swap_object_changes_what_later_calls_grip():
+    swapped = BatchEvaluator(object="nominal", cycle=CYCLE)
+    swapped.swap_object("hard")
+    (result,) = swapped.run_cycles(PARTICLES[:1])
+    _assert_same(result, run_sequential(PARTICLES[0], start=swapped.start, object="hard",
+                                        cycle=swapped.cycle))
+    with pytest.raises(ValueError, match="only spring objects can be swapped in"):
+        swapped.swap_object("sponge")
+    with pytest.raises(ValueError, match="did you mean 'hard'"):
+        swapped.swap_object("hardd")
 
 
 def test_run_cycle_is_a_batch_of_one_at_any_thread_count(evaluator):
@@ -80,7 +89,7 @@ def test_run_cycle_is_a_batch_of_one_at_any_thread_count(evaluator):
     assert np.array_equal(single.start.physics, evaluator.start.physics)
     result = single.run_cycle(PARTICLES[1], object="soft")
     _assert_same(result, run_sequential(PARTICLES[1], start=single.start,
-                                        object="soft", cycle=CYCLE))
+                                        object="soft", cycle=single.cycle))
     assert single.cycles_run == 1
     assert single.time == pytest.approx(result.duration)
 
@@ -91,10 +100,35 @@ def test_a_held_start_resumes_plant_and_controller_as_in_sequence(evaluator):
     results = held.run_cycles(PARTICLES[:2])
     for params, result in zip(PARTICLES[:2], results, strict=True):
         _assert_same(result, run_sequential(params, start=held.start, object="nominal",
-                                            cycle=CYCLE))
+                                            cycle=held.cycle))
     # Every cycle opens from the held grip first: longer than from the open state.
     (from_open,) = evaluator.run_cycles(PARTICLES[:1])
     assert results[0].duration > from_open.duration + 0.1
+
+
+def test_the_cycle_is_guarded_as_online_unless_told_not_to(evaluator):
+    assert evaluator.cycle.max_travel is not None and evaluator.cycle.search_travel is not None
+    assert evaluator.cycle.max_travel > evaluator.cycle.search_travel > CYCLE.open_position
+    assert BatchEvaluator(object="nominal", cycle=CYCLE, guard=False).cycle == CYCLE
+
+
+def test_a_mujoco_warning_stops_and_fails_that_simulation_only(evaluator):
+    # A 1e12 N/m object: the explicit spring blows up at contact, MuJoCo warns and resets.
+    brick = dataclasses.replace(object_params("nominal"), name="brick", stiffness=1e12)
+    objects = [brick, "nominal"]
+    results = evaluator.run_cycles(PARTICLES[:2], objects=objects)
+    for params, obj, result in zip(PARTICLES[:2], objects, results, strict=True):
+        _assert_same(result, run_sequential(params, start=evaluator.start, object=obj,
+                                            cycle=evaluator.cycle))
+    broken, healthy = results
+    assert broken.failed == "MuJoCo warning" and broken.cost == math.inf
+    assert 0 < broken.duration < healthy.duration  # stopped at the supervisor's next look
+    assert healthy.failed == "" and healthy.reached_band
+    # The warning counters start from zero at every call: a second blow-up shows too
+    # (a reset leaves a count of 1), and a call without the brick is healthy again.
+    assert [r.failed for r in evaluator.run_cycles(PARTICLES[:2], objects=objects)] == [
+        "MuJoCo warning", ""]
+    assert all(result.failed == "" for result in evaluator.run_cycles(PARTICLES[:2]))
 
 
 def test_a_force_limit_trip_fails_the_cycle_as_in_sequence():
@@ -104,7 +138,8 @@ def test_a_force_limit_trip_fails_the_cycle_as_in_sequence():
     (result,) = tripping.run_cycles(PARTICLES[:1])
     assert result.tripped and result.failed == "force limit" and result.cost == math.inf
     _assert_same(result, run_sequential(PARTICLES[0], start=tripping.start,
-                                        object="hard", controller=config, cycle=CYCLE))
+                                        object="hard", controller=config,
+                                        cycle=tripping.cycle))
 
 
 def test_online_tuner_runs_the_swarm_through_run_cycles(monkeypatch):
@@ -122,7 +157,9 @@ def test_online_tuner_runs_the_swarm_through_run_cycles(monkeypatch):
                         config=TunerConfig(pso=PSOConfig(particles=4, iterations=2,
                                                          log_space=True)))
     reports = tuner.run(2)
-    assert sizes == [4, 1, 4]  # swarm, the re-run of the best (a batch of one), swarm
+    # Swarm; then the best's re-run (a batch of one) and the swarm, or both in one batch
+    # if the tuner folds the re-run into the swarm's call.
+    assert sizes in ([4, 1, 4], [4, 5])
     best = [report.best_cost for report in reports]
     assert all(math.isfinite(cost) for cost in best)
     assert best[1] <= best[0]
