@@ -51,9 +51,11 @@ from pso_mujoco.tuner import (
     TunerConfig,
 )
 
-__all__ = ["CONTROLLERS", "FinalGrip", "JobConfig", "JobResult", "run_job", "write_outputs"]
+__all__ = ["CONTROLLERS", "MODES", "FinalGrip", "JobConfig", "JobResult", "run_job",
+           "write_outputs"]
 
 CONTROLLERS = ("hybrid", "impedance", "fixed")
+MODES = ("online", "batch")
 
 #: The fixed (non-adaptive) controller's default.
 DEFAULT_FIXED = NOMINAL_OPTIMUM
@@ -75,6 +77,8 @@ class JobConfig:
     sensors: SensorModel = SensorModel()
     final_hold: float = 2.0  # s of hold in the final grip
     faults: tuple[Fault, ...] = ()  # injected into learning and the final grip
+    mode: str = "online"  # online (one running plant) or batch (mujoco.batch, native motor)
+    threads: int = 1  # batch mode: threads of the batch
 
     def __post_init__(self) -> None:
         obj = resolve_object(self.object)  # a name, or a user object's MJCF path
@@ -84,6 +88,15 @@ class JobConfig:
             raise ValueError(_unknown_name_message("controller", self.controller, CONTROLLERS))
         if self.motor not in MOTOR_BACKENDS:
             raise ValueError(_unknown_name_message("motor", self.motor, MOTOR_BACKENDS))
+        if self.mode not in MODES:
+            raise ValueError(_unknown_name_message("mode", self.mode, MODES))
+        if not (isinstance(self.threads, int) and self.threads >= 1):
+            raise ValueError(f"threads must be an integer >= 1, got {self.threads!r}")
+        if self.mode == "online" and self.threads != 1:
+            raise ValueError(f"threads only applies to mode='batch', got threads={self.threads}")
+        if self.mode == "batch" and self.faults:
+            raise ValueError("faults are injected online only: mode='batch' runs independent "
+                             "copies with no fault injection")
         if not (math.isfinite(self.force) and 0 < self.force < LOAD_CELL_RATING_N):
             raise ValueError(f"force must be > 0 and below the load-cell rating "
                              f"{LOAD_CELL_RATING_N:.1f} N, got {self.force!r}")
@@ -190,16 +203,27 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
         bangbang.append(result.bangbang_fraction)
         _log_cycle(result, log)
 
-    with Plant.make(object=config.object, motor=config.motor) as plant:
-        with InStepEvaluator(plant=plant, rng=rng, controller=controller, cycle=cycle,
-                             sensors=config.sensors, faults=injector) as evaluator:
-            reports, best = _learn(config, plant, evaluator, rng, on_cycle, progress, log)
+    batch_time = 0.0
+    if config.mode == "batch":
+        # Learning on independent copies, stepped together; the final grip on a Plant.
+        from pso_mujoco.batch import BatchEvaluator
+
+        with BatchEvaluator(object=config.object, threads=config.threads, controller=controller,
+                            cycle=cycle, sensors=config.sensors, rng=rng) as evaluator:
+            reports, best = _learn(config, evaluator, evaluator, rng, on_cycle, progress, log)
+            batch_time = evaluator.time
+    with Plant.make(object=config.change_to if config.mode == "batch" and config.change_to
+                    else config.object, motor=config.motor) as plant:
+        if config.mode == "online":
+            with InStepEvaluator(plant=plant, rng=rng, controller=controller, cycle=cycle,
+                                 sensors=config.sensors, faults=injector) as evaluator:
+                reports, best = _learn(config, plant, evaluator, rng, on_cycle, progress, log)
         final, final_recoveries = _final_grip(plant, best, config, controller, rng, fps,
                                               injector)
         _log_cycle(final.result, log)
-        sim_time = plant.time
+        sim_time = batch_time + plant.time
         model = plant.model
-    recoveries = [r.as_dict() for r in evaluator.recoveries + final_recoveries]
+    recoveries = [r.as_dict() for r in getattr(evaluator, "recoveries", []) + final_recoveries]
     return JobResult(
         config=config, reports=reports, best=best, final=final,
         learning_peak_force=max(peaks), learning_bangbang_fraction=float(np.mean(bangbang)),

@@ -206,28 +206,26 @@ class OnlineTuner:
         """Evaluate every particle once (after re-running the best); move the swarm."""
         swarm = self.swarm
         forgot, fresh = False, None
-        results: list[CycleResult] = []
-        if self.config.reevaluate_best and swarm.best_position is not None:
-            check = self.run_cycle(ImpedanceParams.from_array(swarm.best_position))
-            results.append(check)
-            fresh = check.cost
+        recheck = self.config.reevaluate_best and swarm.best_position is not None
+        best = [ImpedanceParams.from_array(swarm.best_position)] if recheck else []
+        # ask() does not read the memories, so it can come before the re-run decides on them.
+        candidates = [ImpedanceParams.from_array(row) for row in swarm.ask()]
+        run_many = getattr(self.evaluator, "run_cycles", None)
+        if run_many is not None:  # a batch evaluator runs the best and the swarm at once
+            results = list(run_many(best + candidates))
+        else:  # online: the best's re-run first, then the particles, one after another
+            results = [self.run_cycle(params) for params in best + candidates]
+        if recheck:
+            fresh = results[0].cost
             if fresh > swarm.best_cost * (1.0 + self.config.degrade_tolerance):
                 swarm.forget()
                 forgot = True
             elif fresh < swarm.best_cost:
                 swarm.update_best_cost(fresh)
-            if on_cycle:
-                on_cycle(check)
-        candidates = [ImpedanceParams.from_array(row) for row in swarm.ask()]
-        run_many = getattr(self.evaluator, "run_cycles", None)
-        if run_many is not None:  # a batch evaluator runs the whole swarm at once
-            swarm_results = list(run_many(candidates))
-        else:
-            swarm_results = [self.run_cycle(params) for params in candidates]
+        swarm_results = results[len(best):]
         costs = np.array([result.cost for result in swarm_results])
-        results.extend(swarm_results)
         if on_cycle:
-            for result in swarm_results:
+            for result in results:
                 on_cycle(result)
         snapshot = swarm.tell(costs)
         best = swarm.best_position

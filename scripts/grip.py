@@ -58,10 +58,11 @@ from pso_mujoco.faults import Fault
 from pso_mujoco.params import LOAD_CELL_RATING_N, OBJECTS
 
 OBJECT_NAMES = tuple(OBJECTS)
-# As pso_mujoco.job.CONTROLLERS and pso_mujoco.scene.MOTOR_BACKENDS (those modules import
+# As pso_mujoco.job.CONTROLLERS / MODES and pso_mujoco.scene.MOTOR_BACKENDS (those import
 # mujoco); tests/test_grip.py holds them equal.
 CONTROLLER_NAMES = ("hybrid", "impedance", "fixed")
 MOTOR_NAMES = ("callback", "native")
+MODE_NAMES = ("online", "batch")
 
 
 class UsageError(Exception):
@@ -141,6 +142,14 @@ def build_parser() -> Parser:
     p.add_argument("--motor", type=choice("motor", MOTOR_NAMES), default="callback",
                    help="callback: electrical dynamics in mjcb_act_dyn; native: MuJoCo's "
                         "<dcmotor> (default: callback)")
+    p.add_argument("--mode", type=choice("mode", MODE_NAMES), default="online",
+                   help="online: every particle on one running plant, as on hardware (the "
+                        "paper); batch: one simulation per particle, the swarm stepped together "
+                        "with mujoco.batch and the native motor (an offline study; the final "
+                        "grip still uses --motor) (default: online)")
+    p.add_argument("--threads", type=positive_int, default=1,
+                   help="batch mode: threads of the batch; 2 help only when the second core "
+                        "is idle (default 1)")
     p.add_argument("--linear-search", action="store_true",
                    help="PSO in linear (m, b, k) like the paper, instead of log10")
     p.add_argument("--realistic-sensors", action="store_true",
@@ -174,6 +183,11 @@ def parse(argv: list[str]) -> argparse.Namespace:
     args = build_parser().parse_args(argv)
     if (args.change_to is None) != (args.change_at is None):
         raise UsageError("argument --change-to/--change-at: give both or neither")
+    if args.threads != 1 and args.mode != "batch":
+        raise UsageError(f"argument --threads: only with --mode batch, got --threads "
+                         f"{args.threads} with --mode {args.mode}")
+    if args.mode == "batch" and args.fault:
+        raise UsageError("argument --fault: faults are injected in online mode only")
     if args.change_at is not None and not 0 <= args.change_at < args.iterations:
         raise UsageError(f"argument --change-at: expected an iteration in 0..{args.iterations - 1}"
                          f", got {args.change_at}")
@@ -309,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
         change_to=args.change_to, change_at=args.change_at, motor=args.motor,
         log_space=not args.linear_search,
         sensors=SensorModel.realistic() if args.realistic_sensors else SensorModel(),
-        faults=tuple(args.fault),
+        faults=tuple(args.fault), mode=args.mode, threads=args.threads,
         **({"fixed": ImpedanceParams(*args.impedance)} if args.impedance else {}),
     )
     name = getattr(args, "object_name", args.object)  # a user object: its file's stem

@@ -79,6 +79,17 @@ def test_grip_change_of_object_mid_run(tmp_path):
     assert "object changed to 'soft'" in log
 
 
+def test_grip_batch_mode_learns_then_grips_on_the_plant(tmp_path):
+    code = grip.main(["--object", "nominal", "--mode", "batch", "--iterations", "2",
+                      "--particles", "4", "--no-video", "--out", str(tmp_path),
+                      "--change-to", "hard", "--change-at", "1"])
+    assert code == 0
+    data = json.loads((tmp_path / "nominal.json").read_text())
+    _check_summary(data, object="nominal", iterations=2)
+    # The final grip runs on the object learning ended with.
+    assert data["final"]["steady_state_error_N"] < 0.5
+
+
 @pytest.mark.parametrize("controller", ["impedance", "fixed"])
 def test_grip_baseline_controllers(controller, tmp_path):
     code = grip.main(["--object", "hard", "--controller", controller, "--iterations", "2",
@@ -160,6 +171,8 @@ def test_rendering_failure_keeps_summary_and_figure(tmp_path, monkeypatch, capsy
         (["--width", "333"], "argument --width: expected an even number of pixels"),
         (["--camera", "front"], "argument --camera: unknown camera 'front'"),
         (["--bogus"], "unrecognized arguments: --bogus"),
+        (["--mode", "bach"], "argument --mode: unknown mode 'bach'"),
+        (["--threads", "2"], "argument --threads: only with --mode batch"),
         (["--fault", "spiek:load_cell:size=3"], "argument --fault: fault 'spiek:load_cell:size=3'"
                                                 ": unknown fault kind 'spiek'"),
         (["--fault", "spike:load_cell:at=-1,size=3"], "Fault.at must be a finite number >= 0"),
@@ -249,11 +262,12 @@ def test_bad_fault_leaves_no_output(tmp_path, capsys):
 
 
 def test_script_names_match_the_library():
-    from pso_mujoco.job import CONTROLLERS
+    from pso_mujoco.job import CONTROLLERS, MODES
     from pso_mujoco.params import OBJECTS
     from pso_mujoco.scene import MOTOR_BACKENDS
 
     assert grip.CONTROLLER_NAMES == CONTROLLERS
+    assert grip.MODE_NAMES == MODES
     assert grip.MOTOR_NAMES == MOTOR_BACKENDS
     assert set(grip.OBJECT_NAMES) == set(OBJECTS)
     assert math.isclose(grip.LOAD_CELL_RATING_N, 147.09975)
