@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterator
 
 import mujoco
 
-__all__ = ["act_dyn_owner", "control_owner", "suspended"]
+__all__ = ["CallbackScope", "act_dyn_owner", "control_owner", "suspended"]
 
 ActDynHandler = Callable[[mujoco.MjModel, mujoco.MjData, int], float]
 ControlHandler = Callable[[mujoco.MjModel, mujoco.MjData], None]
@@ -118,3 +118,29 @@ def suspended() -> Iterator[None]:
     finally:
         mujoco.set_mjcb_act_dyn(saved[0])
         mujoco.set_mjcb_control(saved[1])
+
+
+class CallbackScope:
+    """Bookkeeping of an object that installs callbacks for exactly a ``with`` block.
+
+    The subclass's ``__enter__`` builds a :class:`contextlib.ExitStack` of what it
+    installed and hands it to :meth:`_open`; ``__exit__`` closes it.
+    """
+
+    _stack: contextlib.ExitStack | None = None
+
+    def _open(self, stack: contextlib.ExitStack) -> None:
+        if self._stack is not None:
+            stack.close()
+            raise RuntimeError(f"this {type(self).__name__} is already entered")
+        self._stack = stack
+
+    def __exit__(self, *exc) -> None:
+        stack, self._stack = self._stack, None
+        if stack is not None:
+            stack.close()
+
+    @property
+    def active(self) -> bool:
+        """True inside the ``with`` block, while the callbacks are installed."""
+        return self._stack is not None

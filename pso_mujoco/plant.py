@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from pso_mujoco import callbacks
 from pso_mujoco import motor as motor_module
 from pso_mujoco.params import ObjectParams, object_params
 from pso_mujoco.scene import (
@@ -46,7 +47,7 @@ class PlantNames:
 NAMES = PlantNames()
 
 
-class Plant:
+class Plant(callbacks.CallbackScope):
     """One simulation of the gripper and an object.
 
     Units: SI at the jaw (m, m/s, N), rad and rad/s at the rotor, A, V, s.
@@ -71,7 +72,6 @@ class Plant:
         self._spring = m.joint(NAMES.object_spring).id if config.object.kind == "spring" else -1
         self._object_geoms, self._object_flexes = object_geoms(m)
         self._object_bits: dict | None = None  # saved contact bits while the object is removed
-        self._stack: contextlib.ExitStack | None = None
 
     @classmethod
     def make(cls, *, object: str | ObjectParams = "nominal", motor: str = "callback",
@@ -83,31 +83,21 @@ class Plant:
 
     # --- lifetime -----------------------------------------------------------------------
     def __enter__(self) -> Plant:
-        if self._stack is not None:
+        if self.active:
             raise RuntimeError("this Plant is already entered")
         stack = contextlib.ExitStack()
         if self.config.motor == "callback":
             stack.enter_context(
                 motor_module.motor_callback(self.model, current_update=self.current_update)
             )
-        self._stack = stack
+        self._open(stack)
         mujoco.mj_forward(self.model, self.data)
         return self
-
-    def __exit__(self, *exc) -> None:
-        stack, self._stack = self._stack, None
-        if stack is not None:
-            stack.close()
-
-    @property
-    def active(self) -> bool:
-        """True inside the ``with`` block, when stepping is allowed."""
-        return self._stack is not None
 
     # --- stepping -----------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps with the voltage held."""
-        if self._stack is None and self.config.motor == "callback":
+        if not self.active and self.config.motor == "callback":
             raise RuntimeError("step() outside 'with plant:': the motor callback is not installed")
         mujoco.mj_step(self.model, self.data, nstep=n)
 

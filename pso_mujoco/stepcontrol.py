@@ -87,7 +87,7 @@ class Trace:
         return self._rows[: self.size, self.FIELDS.index(name)].copy()
 
 
-class InStepControl:
+class InStepControl(callbacks.CallbackScope):
     """Runs ``runner.tick`` inside mj_step at the controller's period."""
 
     def __init__(self, plant: Plant, *, runner: Runner, sensors: SensorModel = SensorModel(),
@@ -111,7 +111,6 @@ class InStepControl:
         self._motor = int(m.actuator(NAMES.motor).id)
         self._sample = self.sensors.sample if not sensors.is_ideal else None
         self._countdown = 0
-        self._stack: contextlib.ExitStack | None = None
         if faults is not None and not isinstance(faults, FaultInjector):
             raise TypeError(f"faults must be a FaultInjector, got {faults!r}")
         self.faults = faults if faults else None
@@ -127,19 +126,9 @@ class InStepControl:
             raise RuntimeError("enter the Plant ('with plant:') before its InStepControl")
         stack = contextlib.ExitStack()
         stack.enter_context(callbacks.control_owner(self.plant.data, self._handler))
-        self._stack = stack
+        self._open(stack)
         self._countdown = 0
         return self
-
-    def __exit__(self, *exc) -> None:
-        stack, self._stack = self._stack, None
-        if stack is not None:
-            stack.close()
-
-    @property
-    def active(self) -> bool:
-        """True inside the ``with`` block, while the handler is installed."""
-        return self._stack is not None
 
     def record(self, capacity: int) -> Trace:
         """Start recording every control tick into a new bounded trace."""
