@@ -387,11 +387,10 @@ def bounds(report: dict) -> list[str]:
         "mujoco.rollout makes one call per trajectory. When another job holds the second core "
         "of this shared machine (load above 1), the 2-thread batch is no faster than the "
         "1-thread one, and often slower (measured at loads of 1.3 to 1.8 while developing).",
-        "- **Re-running the best** (TunerConfig.reevaluate_best, the default) is a batch of one "
-        "per iteration: a full cycle at the Python tick rate, 11 times in a 12-iteration "
-        "tuning. In batch mode it repeats the remembered cost exactly (every cycle starts from "
-        "the same state), so it buys nothing unless the object changes between iterations; "
-        "run inside the swarm's batch it would cost 1/24 of an iteration.",
+        "- **Re-running the best** (TunerConfig.reevaluate_best, the default) rides in the "
+        "swarm's batch: one more simulation per iteration, 1/24 of its cost. In batch mode it "
+        "repeats the remembered cost exactly (every cycle starts from the same state), so it "
+        "only matters when the object changes between iterations.",
         "- **Online mode** runs the scalar controller inside `mjcb_control` and the motor in a "
         "Python `mjcb_act_dyn`: two Python calls per physics step, on one core.",
         "- **The rollout limit** is MuJoCo alone: the same trajectory open-loop, no Python "
