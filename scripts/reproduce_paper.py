@@ -7,28 +7,36 @@ learning with and without bang-bang (safety); log against linear search space.
 Writes ``reproduction.md`` and its figures into ``--out`` (default docs/); a ``--quick``
 smoke run writes nothing unless ``--out`` is given, and prints its claim table.
 
+It is one study on the study runner (``scripts/study.py --suite reproduction`` is the
+same): every task is written to ``--runs`` (default studies/reproduction/) as it
+finishes, a rerun resumes, and ``--backend ray`` runs it on Ray (``--address`` or
+RAY_ADDRESS for a cluster). A ``--quick`` run keeps its runs in a temporary folder.
+
     python scripts/reproduce_paper.py                         # full run, into docs/
     python scripts/reproduce_paper.py --quick                 # smoke run: prints, writes nothing
     python scripts/reproduce_paper.py --quick --out /tmp/rep  # smoke run, report in /tmp/rep
+    python scripts/reproduce_paper.py --backend ray           # on an embedded Ray instance
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import sys
-import time
+import tempfile
 from pathlib import Path
 
 from pso_mujoco.cliargs import positive_int
-from pso_mujoco.studies.reproduction import Settings, claim_table, run_all, write_report
+from pso_mujoco.studies.reproduction_study import ReproductionStudy, Settings, results_of
+from pso_mujoco.studies.runner import BACKENDS, StudyError, load_sessions, run_study
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "docs"
 
 
-def parse(argv: list[str] | None) -> tuple[Settings, Path | None, Path | None]:
+def parse(argv: list[str] | None) -> tuple[Settings, argparse.Namespace]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog="\n".join(__doc__.splitlines()[1:]))
@@ -37,7 +45,15 @@ def parse(argv: list[str] | None) -> tuple[Settings, Path | None, Path | None]:
     parser.add_argument("--particles", type=positive_int, help="swarm size (24)")
     parser.add_argument("--adapt-iterations", type=positive_int,
                         help="re-tuning iterations after each change (8)")
-    parser.add_argument("--processes", type=positive_int, help="worker processes (2)")
+    parser.add_argument("--processes", type=positive_int,
+                        help="worker processes, or CPUs of an embedded Ray instance (2)")
+    parser.add_argument("--backend", default="local", choices=BACKENDS,
+                        help="the study runner's backend (local)")
+    parser.add_argument("--address", help="a Ray cluster's address (default $RAY_ADDRESS; "
+                                          "with --backend ray)")
+    parser.add_argument("--runs", type=Path,
+                        help="where each finished task is kept, to resume (default "
+                             "studies/reproduction/; --quick: a temporary folder)")
     parser.add_argument("--quick", action="store_true",
                         help="tiny settings (1 seed, 3 particles, 2 iterations): a smoke run; "
                              "writes nothing unless --out is given")
@@ -56,39 +72,61 @@ def parse(argv: list[str] | None) -> tuple[Settings, Path | None, Path | None]:
     out = args.out if args.out is not None else (None if args.quick else DEFAULT_OUT)
     settings = dataclasses.replace(base, out=out, quick=args.quick,
                                    **{k: v for k, v in given.items() if v is not None})
-    return settings, args.results, args.report_only
+    return settings, args
+
+
+def simulate(settings: Settings, args: argparse.Namespace, command: str):
+    """The study on the runner, its report written where ``settings.out`` says: (the
+    runner's result, the tasks' results, the store's sweeps)."""
+    store = args.runs or (None if settings.quick else ROOT / "studies" / "reproduction")
+    with (tempfile.TemporaryDirectory(prefix="reproduction-") if store is None
+          else contextlib.nullcontext(store)) as folder:
+        result = run_study(ReproductionStudy(settings=settings), out=Path(folder),
+                           backend=args.backend, workers=settings.processes,
+                           address=args.address, command=command,
+                           report=settings.out is not None, docs=settings.out)
+        return result, results_of(result.records), load_sessions(Path(folder))
 
 
 def main(argv: list[str] | None = None) -> Path | None:
     """Run (or rebuild) the reproduction; the report's path, None if nothing was written."""
-    settings, results_file, report_only = parse(argv)
-    if report_only is not None:
-        saved = json.loads(report_only.read_text())
+    from pso_mujoco.studies.reproduction import claim_table, write_report
+
+    argv = sys.argv[1:] if argv is None else argv
+    settings, args = parse(argv)
+    command = " ".join(["python", "scripts/reproduce_paper.py", *argv])
+    if args.report_only is not None:
+        saved = json.loads(args.report_only.read_text())
         settings = dataclasses.replace(Settings(**saved["settings"]), out=settings.out)
-        results, wall = saved["results"], saved["wall"]
-    else:
-        print(f"reproduce_paper: {settings}", flush=True)
-        start = time.perf_counter()
-
-        def progress(result: dict, done: int, total: int) -> None:
-            task = result["task"]
-            print(f"[{done:3d}/{total}] {task['plant']:6s} {task['variant']:12s} "
-                  f"seed {task['seed']:2d}: {result['wall']:6.1f} s "
-                  f"(total {time.perf_counter() - start:6.0f} s)", flush=True)
-
-        results = run_all(settings, on_result=progress)
-        wall = time.perf_counter() - start
-        if results_file is not None:
-            fields = {k: v for k, v in dataclasses.asdict(settings).items() if k != "out"}
-            results_file.write_text(json.dumps({"settings": fields, "wall": wall,
-                                                "results": results}))
+        path = write_report(saved["results"], settings, saved["wall"],
+                            command=saved.get("command", command),
+                            sessions=saved.get("sessions", []))
+        print(f"wrote {path}", flush=True)
+        return path
+    print(f"reproduce_paper: {settings}", flush=True)
+    try:
+        result, results, sessions = simulate(settings, args, command)
+    except StudyError as error:
+        print(f"reproduce_paper.py: error: {error}", file=sys.stderr)
+        raise SystemExit(2) from None
+    except KeyboardInterrupt:
+        print("reproduce_paper.py: interrupted: the finished tasks are kept in "
+              f"{args.runs or 'studies/reproduction'}/runs (a --quick run keeps none); rerun "
+              "the same command to resume", file=sys.stderr)
+        raise SystemExit(130) from None
+    if args.results is not None:
+        fields = {k: v for k, v in dataclasses.asdict(settings).items() if k != "out"}
+        wall = sum(s["wall_s"] for s in sessions) or result.wall  # as the report says
+        args.results.write_text(json.dumps({"settings": fields, "wall": wall,
+                                            "command": command, "sessions": sessions,
+                                            "results": results}))
     if settings.out is None:
         print(claim_table(results))
-        print(f"smoke run ({wall:.0f} s): nothing written; --out DIR writes the report",
-              flush=True)
+        print(f"smoke run ({result.wall:.0f} s): nothing written; --out DIR writes the "
+              "report", flush=True)
         return None
-    path = write_report(results, settings, wall)
-    print(f"wrote {path} ({wall:.0f} s)", flush=True)
+    path = result.files["report"]
+    print(f"wrote {path} ({result.wall:.0f} s)", flush=True)
     return path
 
 

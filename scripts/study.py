@@ -1,5 +1,9 @@
 """Run a study: a grid of scenario × tuner × controller × seed, resumable, locally or on Ray.
 
+The ready-made suites (--list) include the benchmark (docs/benchmark.md) and the paper's
+reproduction (docs/reproduction.md; scripts/reproduce_paper.py is the same study with its
+own flags).
+
 Every run is keyed by its full configuration and written to OUT/runs/KEY.json as it
 finishes; a rerun reuses the finished ones. OUT gets results.csv (one row per run),
 report.md (medians, IQR, paired Wilcoxon comparisons over seeds) and the figures.
@@ -8,6 +12,7 @@ report.md (medians, IQR, paired Wilcoxon comparisons over seeds) and the figures
         --controllers hybrid,pi --seeds 5 --iterations 6 --particles 8 --out studies/mine
     python scripts/study.py --suite quick                       # a minute on 2 cores
     python scripts/study.py --suite benchmark                   # docs/benchmark.md
+    python scripts/study.py --suite reproduction                # docs/reproduction.md
     python scripts/study.py --suite quick --backend ray         # an embedded Ray instance
     RAY_ADDRESS=HEAD_NODE:6379 python scripts/study.py --suite benchmark --backend ray
     python scripts/study.py --list                              # every name
@@ -88,7 +93,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--address", help="a Ray cluster's address (default $RAY_ADDRESS; with "
                                      "--backend ray)")
     p.add_argument("--docs", type=Path,
-                   help="benchmark suite: where benchmark.md goes (default docs/benchmark.md)")
+                   help="a suite with a docs page (benchmark, reproduction): where it goes "
+                        "(default docs/benchmark.md, docs/)")
     p.add_argument("--report-only", action="store_true",
                    help="rebuild the outputs from the runs in --out, simulating nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress output")
@@ -112,9 +118,7 @@ def study_from(args) -> Study:
         mode=args.mode, log_space=not args.linear),))
 
 
-def report_only(study: Study, out: Path, command: str) -> StudyResult:
-    from pso_mujoco.studies.tables import write_outputs
-
+def report_only(study, out: Path, command: str, docs: Path | None) -> StudyResult:
     runs = validate(study, out=None)
     found = load_records(out, runs)
     missing = [c for c in runs if c.key not in found]
@@ -124,7 +128,7 @@ def report_only(study: Study, out: Path, command: str) -> StudyResult:
     records = [found[c.key] for c in runs]
     result = StudyResult(study=study, out=out, records=records, reused=len(records), ran=0,
                          failed=sum(r["status"] != "ok" for r in records), wall=0.0)
-    result.files = write_outputs(result, command=command)
+    result.files = study.write_outputs(result, command=command, docs=docs)
     return result
 
 
@@ -143,19 +147,16 @@ def main(argv: list[str] | None = None) -> StudyResult | None:
     try:
         study = study_from(args)
         out = args.out or ROOT / "studies" / study.name
-        if args.docs is not None and study.name != "benchmark":
-            raise StudyError("--docs is for --suite benchmark")
+        if args.docs is not None and study.docs is None:
+            raise StudyError(f"--docs: study {study.name!r} has no docs page (the benchmark "
+                             "and reproduction suites have)")
+        docs = args.docs or (ROOT / study.docs if study.docs else None)
         if args.report_only:
-            result = report_only(study, out, command)
+            result = report_only(study, out, command, docs)
         else:
             result = run_study(study, out=out, backend=args.backend, workers=args.workers,
                                address=args.address, progress=not args.no_progress,
-                               command=command)
-        if study.name == "benchmark":
-            from pso_mujoco.studies.suites import write_benchmark
-
-            docs = args.docs or ROOT / "docs" / "benchmark.md"
-            result.files["benchmark"] = write_benchmark(result, docs, command=command)
+                               command=command, docs=docs)
     except StudyError as error:
         print(f"{PROG}: error: {error}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -120,7 +120,9 @@ def test_statistics_keep_infinite_samples():
 def test_flags_are_validated(script):
     with pytest.raises(SystemExit):
         script.parse(["--seeds", "0"])
-    settings, _, _ = script.parse(["--quick", "--seeds", "3"])
+    with pytest.raises(SystemExit):
+        script.parse(["--backend", "slurm"])
+    settings, _ = script.parse(["--quick", "--seeds", "3"])
     assert (settings.seeds, settings.particles, settings.quick) == (3, 3, True)
     assert script.parse([])[0].seeds == 10
 
@@ -140,11 +142,14 @@ def test_a_quick_run_writes_nothing_without_out(report, tmp_path, monkeypatch, c
     saved = json.loads((report.parent / "results.json").read_text())["results"]
     calls = []
 
-    def run_all(settings, on_result=None):  # the quick run's results, without simulating
-        calls.append(settings)
-        return copy.deepcopy(saved)
+    class Result:  # what the runner returns, without simulating
+        wall, files = 1.0, {}
 
-    monkeypatch.setattr(module, "run_all", run_all)
+    def simulate(settings, args, command):  # the quick run's results, without simulating
+        calls.append(settings)
+        return Result(), copy.deepcopy(saved), []
+
+    monkeypatch.setattr(module, "simulate", simulate)
     before = sorted(p.name for p in tmp_path.rglob("*"))
     assert module.main(["--quick", "--processes", "1"]) is None
     assert calls and calls[0].quick and calls[0].out is None
@@ -154,7 +159,7 @@ def test_a_quick_run_writes_nothing_without_out(report, tmp_path, monkeypatch, c
     assert "| claim | paper | ours on the paper's plant | ours on the MuJoCo plant |" in printed
     assert "nothing written" in printed
     # Without --quick the default folder is still docs/ (of the copy here).
-    settings, _, _ = module.parse([])
+    settings, _ = module.parse([])
     assert settings.out == tmp_path / "docs"
 
 

@@ -20,8 +20,11 @@ import numpy as np
 import pytest
 
 from pso_mujoco.studies import runner as study_runner
+from pso_mujoco.studies.reproduction_study import ReproductionStudy, Settings, results_of
 from pso_mujoco.studies.runner import (
+    Definition,
     Grid,
+    Run,
     RunConfig,
     Study,
     StudyError,
@@ -33,6 +36,7 @@ from pso_mujoco.studies.runner import (
     validate,
 )
 from pso_mujoco.studies.scenarios import SCENARIOS, scenario
+from pso_mujoco.studies.suites import SUITES
 from pso_mujoco.studies.tables import CONFIG_COLUMNS, METRICS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -91,6 +95,41 @@ def test_local_processes_and_ray_give_identical_tables(tmp_path, ray_session):
     assert _table(tmp_path / "serial") == _table(tmp_path / "spawn") == _table(tmp_path / "ray")
     assert spawned.ran == on_ray.ran == TOY_RUNS
     assert ray_session.is_initialized()  # a Ray the caller started is left running
+
+
+QUICK_REPRODUCTION = ReproductionStudy(settings=Settings(
+    seeds=1, iterations=2, particles=3, adapt_iterations=1, processes=1, out=None, quick=True))
+
+
+def _without_wall(results: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != "wall"} for r in results]
+
+
+def test_the_reproduction_is_one_study_on_the_runner(tmp_path, ray_session):
+    """The paper's reproduction runs on the runner like any study: the same tasks give the
+    same results on local processes and Ray, a rerun reuses every task, and its report is
+    written from the reused records."""
+    assert isinstance(QUICK_REPRODUCTION, Definition) and isinstance(TOY, Definition)
+    assert isinstance(SUITES["reproduction"], ReproductionStudy)
+    runs = QUICK_REPRODUCTION.runs()
+    assert all(isinstance(r, Run) for r in runs) and len({r.key for r in runs}) == len(runs)
+    local = run_study(QUICK_REPRODUCTION, out=tmp_path / "local", workers=2, report=False,
+                      **_quiet())
+    on_ray = run_study(QUICK_REPRODUCTION, out=tmp_path / "ray", backend="ray", workers=2,
+                       report=False, **_quiet())
+    assert local.ran == on_ray.ran == len(runs) == 8 and local.failed == 0
+    assert _without_wall(results_of(local.records)) == _without_wall(results_of(on_ray.records))
+    stream = io.StringIO()
+    again = run_study(QUICK_REPRODUCTION, out=tmp_path / "local", workers=1, progress=False,
+                      stream=stream, docs=tmp_path / "docs")
+    assert (again.ran, again.reused) == (0, len(runs))
+    assert "reused 8 finished, running 0" in stream.getvalue()
+    report = (tmp_path / "docs" / "reproduction.md").read_text()
+    assert "| claim | paper | ours on the paper's plant | ours on the MuJoCo plant |" in report
+    assert "2 sweeps: 8 runs (0 reused)" in report and "0 runs (8 reused)" in report
+    # A budget change is other runs (the key hashes it).
+    bigger = ReproductionStudy(settings=Settings(seeds=1, iterations=3, particles=3))
+    assert not {r.key for r in bigger.runs()} & {r.key for r in runs}
 
 
 def test_the_table_report_and_figures(tmp_path):

@@ -6,9 +6,10 @@ adaptive tuner after the same change (Fig. 6), and 1000 → 5000 as an extra row
 learning with and without bang-bang (safety); log against linear search space; on the
 paper's plant, the direct form and the MuJoCo supply too. :func:`run_task` measures one
 task on any :class:`~pso_mujoco.evaluate.protocol.Evaluator` with
-:mod:`pso_mujoco.studies.measure`; :func:`run_all` runs every task of :class:`Settings`;
-:func:`write_report` writes ``reproduction.md`` and its figures.
-``scripts/reproduce_paper.py`` is its command line.
+:mod:`pso_mujoco.studies.measure`; the study runner runs every task of :class:`Settings`
+(:class:`~pso_mujoco.studies.reproduction_study.ReproductionStudy`); :func:`write_report`
+writes ``reproduction.md`` and its figures. ``scripts/study.py --suite reproduction`` and
+``scripts/reproduce_paper.py`` are its command lines.
 """
 
 from __future__ import annotations
@@ -17,12 +18,10 @@ import contextlib
 import copy
 import dataclasses
 import math
-import multiprocessing
 import os
 import platform
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -54,11 +53,11 @@ from pso_mujoco.studies.measure import (
     learn,
     measured_cycle,
 )
-from pso_mujoco.tune.pso import PSOConfig
+from pso_mujoco.studies.reproduction_study import Settings, Task, tasks_for
 from pso_mujoco.tune.tuner import TunerConfig
 
 __all__ = ["CHANGES", "PAPER_SAYS", "PLANTS", "Settings", "Task", "claims", "choices_table",
-           "evaluator", "facts", "fmt", "median", "plot", "run_all", "run_task", "select",
+           "evaluator", "facts", "fmt", "median", "plot", "run_task", "select",
            "stats", "tasks_for", "write_report"]
 
 PLANTS = ("paper", "mujoco")
@@ -77,34 +76,6 @@ PAPER_SAYS = {
     "bb_cost": "not discussed",
     "space": "[0.01, 1000] for m, b, k; space not said",
 }
-
-
-@dataclass(frozen=True)
-class Settings:
-    """How much the reproduction runs, and where its report goes."""
-
-    seeds: int = 10
-    iterations: int = 12  # PSO iterations of each learning run (the paper's 12)
-    particles: int = 24  # the paper's 24
-    # Iterations the adaptive tuner keeps learning after a change: measured, the re-tuned
-    # best is within 1 % of its 12-iteration value after 4 to 5 on the paper's plant.
-    adapt_iterations: int = 8
-    processes: int = 2
-    out: Path | None = Path("docs")  # None: write nothing (a --quick run without --out)
-    quick: bool = False
-
-    @property
-    def pso(self) -> PSOConfig:
-        return PSOConfig(particles=self.particles, iterations=self.iterations, log_space=True)
-
-
-@dataclass(frozen=True)
-class Task:
-    """One run of the reproduction: a plant, a variant of its settings, a seed."""
-
-    plant: str  # "paper" or "mujoco"
-    variant: str  # "main", "direct", "no_bang_bang", "linear", "supply_24"
-    seed: int
 
 
 # --- one plant, one evaluator --------------------------------------------------------------
@@ -166,45 +137,6 @@ def run_task(task: Task, settings: Settings) -> dict:
                                                   keep_trace=keep)
     result["wall"] = time.perf_counter() - start
     return result
-
-
-def _run_task_star(args: tuple[Task, Settings]) -> dict:
-    return run_task(*args)
-
-
-def tasks_for(settings: Settings) -> list[Task]:
-    """Every task, the longest first (so the pool ends together)."""
-    plan = [("mujoco", "main"), ("mujoco", "no_bang_bang"), ("mujoco", "linear"),
-            ("paper", "main"), ("paper", "direct"), ("paper", "no_bang_bang"),
-            ("paper", "linear"), ("paper", "supply_24")]
-    return [Task(plant=p, variant=v, seed=seed) for p, v in plan
-            for seed in range(settings.seeds)]
-
-
-def run_all(settings: Settings, *,
-            on_result: Callable[[dict, int, int], None] | None = None) -> list[dict]:
-    """Every task of ``settings``, on ``settings.processes`` worker processes.
-
-    ``on_result(result, done, total)`` is called as each task ends (in the order they end).
-    """
-    tasks = tasks_for(settings)
-    jobs = [(task, settings) for task in tasks]
-    results: list[dict] = []
-
-    def done(result: dict) -> None:
-        results.append(result)
-        if on_result is not None:
-            on_result(result, len(results), len(tasks))
-
-    if settings.processes <= 1:
-        for job in jobs:
-            done(_run_task_star(job))
-    else:
-        # spawn: each worker imports mujoco afresh (its callbacks are process-global).
-        with multiprocessing.get_context("spawn").Pool(settings.processes) as pool:
-            for result in pool.imap_unordered(_run_task_star, jobs):
-                done(result)
-    return results
 
 
 # --- statistics and formatting -------------------------------------------------------------
@@ -429,10 +361,10 @@ def plot(results: list[dict], out: Path) -> list[str]:
 
 TEMPLATE = """# Reproduction of the paper's claims
 
-Generated by `scripts/reproduce_paper.py` ({mode}); do not edit by hand.
+Generated by `{made_by}` ({mode}) on the study runner; do not edit by hand.
 Settings: {seeds} seeds, {particles} particles × {iterations} iterations of learning, then
-{adapt} iterations of re-tuning after each change; wall time {wall:.0f} s on {processes}
-process(es) ({machine}; the tasks' own times sum to {task_sum:.0f} s).
+{adapt} iterations of re-tuning after each change; wall time {wall:.0f} s{sweeps}
+({machine}; the tasks' own times sum to {task_sum:.0f} s).
 
 Every number is the **median (IQR, range) over the seeds**. The cost is the hold-phase ISE
 ∫e² dt (N²·s) of one grip cycle: the {hold:g} s after the force first enters the ±2 N band
@@ -623,8 +555,21 @@ def _claim_rows(results: list[dict]) -> str:
                      f"{r['cells']['mujoco']} |" for r in claims(results))
 
 
-def write_report(results: list[dict], settings: Settings, wall: float) -> Path:
-    """Write reproduction.md and its figures into ``settings.out``; the report's path."""
+def _sweeps(sessions: list[dict]) -> str:
+    """Where the wall time was spent: each sweep's backend and workers, runs and reuse."""
+    if not sessions:
+        return ""
+    parts = [f"{s['ran']} run{'s' if s['ran'] != 1 else ''} ({s['reused']} reused) in "
+             f"{s['wall_s']:.0f} s on {s['backend']} with {s['workers']} worker"
+             f"{'s' if s['workers'] != 1 else ''}" for s in sessions]
+    return f" in {len(sessions)} sweep{'s' if len(sessions) != 1 else ''}: " + "; ".join(parts)
+
+
+def write_report(results: list[dict], settings: Settings, wall: float, *,
+                 command: str = "python scripts/reproduce_paper.py",
+                 sessions: list[dict] = ()) -> Path:
+    """Write reproduction.md and its figures into ``settings.out``; the report's path.
+    ``command``, ``sessions`` (the runner's sweeps): what the header says made it."""
     out = settings.out
     if out is None:
         raise ValueError("Settings.out is None: a run that writes nothing has no report "
@@ -639,7 +584,8 @@ def write_report(results: list[dict], settings: Settings, wall: float) -> Path:
     text = TEMPLATE.format(**facts(results),
         mode="--quick" if settings.quick else "full run", seeds=settings.seeds,
         particles=settings.particles, iterations=settings.iterations,
-        adapt=settings.adapt_iterations, wall=wall, processes=settings.processes,
+        adapt=settings.adapt_iterations, wall=wall, sweeps=_sweeps(list(sessions)),
+        made_by=command.strip() or "python scripts/reproduce_paper.py",
         machine=f"{platform.machine()}, {os.cpu_count()} CPUs", hold=cycle.hold_time,
         found_tol=FOUND_TOLERANCE, settle_tol=SETTLE_TOLERANCE, command=cycle.force_command,
         claim_rows=claim_rows, choice_rows=choice_rows, sweep=sweep,

@@ -43,6 +43,13 @@ same grid gives the same table on every backend; only ``wall_s`` differs.
 results folder, Ray missing or its address unreachable) raises :class:`StudyError`, with a
 one-line message, before any run starts.
 
+**Any study on the runner** (:class:`Definition`): a name, its runs (each a :class:`Run`:
+a key, its configuration as data, its table columns and a one-line label), the module-level
+function that runs one, and its outputs. :class:`Study` (grids) is one; the paper's
+reproduction (:class:`pso_mujoco.studies.reproduction.ReproductionStudy`) is another. Both
+run on the same backends, resume the same way and are listed in
+:data:`pso_mujoco.studies.suites.SUITES`.
+
 Imports no mujoco until a MuJoCo run is executed.
 """
 
@@ -62,6 +69,7 @@ import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -76,9 +84,10 @@ from pso_mujoco.tune.pso import PSOConfig
 from pso_mujoco.tune.tuner import OnlineTuner, TunerConfig
 from pso_mujoco.tune.tuners import TUNERS
 
-__all__ = ["BACKENDS", "MODES", "NO_TUNER", "PLANTS", "SCHEMA", "Grid", "RunConfig", "Study",
-           "StudyError", "StudyResult", "canonical_json", "execute", "expand", "load_records",
-           "load_sessions", "record_session", "run_study", "simulate", "validate"]
+__all__ = ["BACKENDS", "MODES", "NO_TUNER", "PLANTS", "SCHEMA", "Definition", "Grid", "Run",
+           "RunConfig", "Study", "StudyError", "StudyResult", "canonical_json", "check_backend",
+           "execute", "expand", "load_records", "load_sessions", "record_session",
+           "run_study", "simulate", "sweep", "validate"]
 
 SCHEMA = 1  # the run record's layout: part of every key
 PLANTS = ("mujoco", "toy")
@@ -90,6 +99,58 @@ _MIN_POPULATION = {"de": 4, "cma": 2}  # what make_tuner's tuners need (pso_mujo
 
 class StudyError(ValueError):
     """Bad input to a study, found before any run starts (a one-line message)."""
+
+
+# --- the seam: what the runner runs -------------------------------------------------------
+@runtime_checkable
+class Run(Protocol):
+    """One run of a study, as the runner sees it."""
+
+    @property
+    def key(self) -> str:
+        """16 hex digits of the SHA-256 of :func:`canonical_json` of :meth:`as_dict`."""
+        ...
+
+    def as_dict(self) -> dict:
+        """The full configuration as plain data (stored with the record, compared on reuse)."""
+        ...
+
+    def columns(self) -> dict:
+        """The configuration as flat table columns."""
+        ...
+
+    @property
+    def label(self) -> str:
+        """A few words for the progress line."""
+        ...
+
+
+@runtime_checkable
+class Definition(Protocol):
+    """A study the runner can run: its runs, how one runs, what it writes."""
+
+    name: str
+    description: str
+
+    def runs(self) -> list[Run]:
+        """Every run, each once, in report order; StudyError on bad input."""
+        ...
+
+    @property
+    def run_function(self) -> Callable[[Run], dict]:
+        """The module-level function (it must pickle) that runs one: plain data out."""
+        ...
+
+    def write_outputs(self, result: StudyResult, *, command: str,
+                      docs: Path | None) -> dict[str, Path]:
+        """Write the study's outputs into ``result.out`` (and its page into ``docs``, where
+        it has one and ``docs`` is given); what was written, by name."""
+        ...
+
+
+def run_key(config: Run) -> str:
+    """The key of any run: a hash of its configuration (the one definition)."""
+    return hashlib.sha256(canonical_json(config.as_dict()).encode()).hexdigest()[:16]
 
 
 # --- definitions ---------------------------------------------------------------------------
@@ -116,14 +177,41 @@ class Grid:
 
 @dataclass(frozen=True)
 class Study:
-    """A named union of grids."""
+    """A named union of grids (a :class:`Definition`). ``page``: an optional function
+    ``page(result, path, command=...) -> Path`` writing a docs page from the result, by
+    default at ``docs`` (a path relative to the repository)."""
 
     name: str
     grids: tuple[Grid, ...]
     description: str = ""
+    page: Callable | None = None
+    docs: str | None = None  # where the page goes by default, relative to the repository
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "grids", tuple(self.grids))
+
+    def runs(self) -> list[RunConfig]:
+        if not self.grids:
+            raise StudyError(f"empty grid: study {self.name!r} has no grids")
+        for index, grid in enumerate(self.grids):
+            _check_grid(grid, index)
+        runs = expand(self)
+        if not runs:
+            raise StudyError(f"empty grid: study {self.name!r} has no runs")
+        return runs
+
+    @property
+    def run_function(self) -> Callable[[RunConfig], dict]:
+        return execute
+
+    def write_outputs(self, result: StudyResult, *, command: str,
+                      docs: Path | None) -> dict[str, Path]:
+        from pso_mujoco.studies.tables import write_outputs
+
+        files = write_outputs(result, command=command)
+        if self.page is not None and docs is not None:
+            files["page"] = self.page(result, Path(docs), command=command)
+        return files
 
 
 @dataclass(frozen=True)
@@ -155,7 +243,11 @@ class RunConfig:
 
     @property
     def key(self) -> str:
-        return hashlib.sha256(canonical_json(self.as_dict()).encode()).hexdigest()[:16]
+        return run_key(self)
+
+    @property
+    def label(self) -> str:
+        return f"{self.scenario.name} {self.tuner} {self.controller} seed {self.seed}"
 
     def columns(self) -> dict:
         """The configuration as flat table columns."""
@@ -272,16 +364,17 @@ def _check_address(address: str) -> None:
         raise StudyError(f"cannot reach the Ray cluster at {address!r}: {reason}") from None
 
 
-def validate(study: Study, *, out: Path | None, backend: str = "local", workers: int = 2,
-             address: str | None = None) -> list[RunConfig]:
+def validate(study: Definition, *, out: Path | None, backend: str = "local", workers: int = 2,
+             address: str | None = None) -> list[Run]:
     """Check everything a run could trip on before it starts; the runs. Raises StudyError."""
-    if not study.grids:
-        raise StudyError(f"empty grid: study {study.name!r} has no grids")
-    for index, grid in enumerate(study.grids):
-        _check_grid(grid, index)
-    runs = expand(study)
-    if not runs:
-        raise StudyError(f"empty grid: study {study.name!r} has no runs")
+    runs = study.runs()
+    check_backend(out=out, backend=backend, workers=workers, address=address)
+    return runs
+
+
+def check_backend(*, out: Path | None, backend: str = "local", workers: int = 2,
+                  address: str | None = None) -> None:
+    """The backend, workers, Ray address and results folder; StudyError on bad ones."""
     if backend not in BACKENDS:
         raise StudyError(_unknown_name_message("backend", backend, BACKENDS))
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -294,7 +387,6 @@ def validate(study: Study, *, out: Path | None, backend: str = "local", workers:
         raise StudyError("an address is for the ray backend: add --backend ray")
     if out is not None:
         _check_folder(Path(out))
-    return runs
 
 
 # --- one run -------------------------------------------------------------------------------
@@ -411,8 +503,8 @@ def execute(config: RunConfig) -> dict:
 def _attempt(run: Callable[[RunConfig], dict], config: RunConfig) -> dict:
     """A run's record: what ``run`` returned, or the error it raised; always returns."""
     start = time.perf_counter()
-    record = {"schema": SCHEMA, "key": config.key, "config": config.as_dict(), "status": "ok",
-              "error": ""}
+    record = {"schema": SCHEMA, "key": config.key, "config": config.as_dict(),
+              "label": config.label, "status": "ok", "error": ""}
     try:
         record.update(run(config))
     except Exception as error:  # a failing run is recorded and the sweep goes on
@@ -507,12 +599,10 @@ class Progress:
             self.bar.set_postfix_str(f"done {self.reused + self.done}, failed {self.failed}")
             self.bar.update(1)
             return
-        c = record["config"]
         left = self.left()
         when = "" if math.isnan(left) else f", ~{_duration(left)} left"
         mark = "ok" if record["status"] == "ok" else f"FAILED ({record['error']})"
-        print(f"[{self.reused + self.done + self.failed}/{self.total}] {c['scenario']['name']} "
-              f"{c['tuner']} {c['controller']['name']} seed {c['seed']}: {mark} "
+        print(f"[{self.reused + self.done + self.failed}/{self.total}] {record['label']}: {mark} "
               f"{record['wall_s']:.1f} s (done {self.reused + self.done}, failed "
               f"{self.failed}{when})", file=self.stream, flush=True)
 
@@ -563,10 +653,11 @@ def _run_local(pending: list[RunConfig], run, workers: int,
         todo = retry
 
 
-def _died(config: RunConfig, error: BaseException) -> dict:
+def _died(config: Run, error: BaseException) -> dict:
     return {"schema": SCHEMA, "key": config.key, "config": config.as_dict(),
-            "status": "failed", "error": f"worker process died: {type(error).__name__}: "
-            f"{' '.join(str(error).split())}", "wall_s": math.nan}
+            "label": config.label, "status": "failed",
+            "error": f"worker process died: {type(error).__name__}: "
+                     f"{' '.join(str(error).split())}", "wall_s": math.nan}
 
 
 def _run_ray(pending: list[RunConfig], run, workers: int, address: str | None,
@@ -609,9 +700,9 @@ def _run_ray(pending: list[RunConfig], run, workers: int, address: str | None,
 # --- the study -----------------------------------------------------------------------------
 @dataclass
 class StudyResult:
-    """What :func:`run_study` did: every run's record in grid order, and the counts."""
+    """What :func:`run_study` did: every run's record in the study's order, and the counts."""
 
-    study: Study
+    study: Definition
     out: Path | None
     records: list[dict]
     reused: int
@@ -621,17 +712,16 @@ class StudyResult:
     files: dict[str, Path] = field(default_factory=dict)
 
 
-def run_study(study: Study, *, out: Path, backend: str = "local", workers: int = 2,
-              address: str | None = None, run: Callable[[RunConfig], dict] = execute,
-              progress: bool = True, stream=None, report: bool = True,
-              command: str = "") -> StudyResult:
-    """Run every run of ``study`` not already in ``out`` (module doc); write the table,
-    the report and the figures (``report``). ``run`` is the run function (module level, so
-    that it pickles): :func:`execute` by default."""
+def sweep(study: Definition, runs: list[Run], *, out: Path, backend: str = "local",
+          workers: int = 2, address: str | None = None,
+          run: Callable[[Run], dict] | None = None, progress: bool = True, stream=None,
+          command: str = "") -> StudyResult:
+    """Run every run of ``runs`` (validated: :func:`validate`) not already finished in
+    ``out``, on ``backend``; record the session. No outputs (:func:`run_study` writes them).
+    ``run``: the run function, by default the study's."""
     stream = stream or sys.stderr
-    address = address or (os.environ.get("RAY_ADDRESS") if backend == "ray" else None)
+    run = run or study.run_function
     out = Path(out)
-    runs = validate(study, out=out, backend=backend, workers=workers, address=address)
     start, load_before = time.perf_counter(), os.getloadavg()[0]
     stored = load_records(out, runs)
     done = {key: r for key, r in stored.items() if r.get("status") == "ok"}
@@ -665,8 +755,20 @@ def run_study(study: Study, *, out: Path, backend: str = "local", workers: int =
                          "workers": workers, "runs": len(runs), "reused": result.reused,
                          "ran": result.ran, "failed": result.failed, "wall_s": result.wall,
                          "load_before": load_before, "load_after": os.getloadavg()[0]})
-    if report:
-        from pso_mujoco.studies.tables import write_outputs
+    return result
 
-        result.files = write_outputs(result, command=command)
+
+def run_study(study: Definition, *, out: Path, backend: str = "local", workers: int = 2,
+              address: str | None = None, run: Callable[[Run], dict] | None = None,
+              progress: bool = True, stream=None, report: bool = True, command: str = "",
+              docs: Path | None = None) -> StudyResult:
+    """Run every run of ``study`` not already in ``out`` (module doc); write its outputs
+    (``report``) into ``out``, and its page into ``docs`` where it has one. ``run`` is the
+    run function (module level, so that it pickles): the study's by default."""
+    address = address or (os.environ.get("RAY_ADDRESS") if backend == "ray" else None)
+    runs = validate(study, out=out, backend=backend, workers=workers, address=address)
+    result = sweep(study, runs, out=out, backend=backend, workers=workers, address=address,
+                   run=run, progress=progress, stream=stream, command=command)
+    if report:
+        result.files = study.write_outputs(result, command=command, docs=docs)
     return result

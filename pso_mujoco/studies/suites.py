@@ -29,7 +29,8 @@ import numpy as np
 
 from pso_mujoco.atomic import atomic_output
 from pso_mujoco.control.types import IMPEDANCE_SPACE
-from pso_mujoco.studies.runner import Grid, Study, load_sessions
+from pso_mujoco.studies.reproduction_study import ReproductionStudy, Settings
+from pso_mujoco.studies.runner import Definition, Grid, Study, load_sessions
 from pso_mujoco.studies.tables import (
     best_so_far,
     fmt,
@@ -53,35 +54,6 @@ CONTROLLER_SEEDS = tuple(range(5))
 REFERENCE = {"particles": 24, "iterations": 30}  # DE in batch mode: the offline optimum
 WITHIN = 0.05  # "within 5 % of the offline optimum"
 HALF = 20  # the grip cycle the tuners are also compared at (about half the budget)
-
-SUITES: dict[str, Study] = {
-    "smoke": Study(name="smoke", description="The toy plant (pso_mujoco.studies.toy): every "
-                   "tuner and controller, 2 seeds, a tiny budget.",
-                   grids=(Grid(scenarios=("nominal", "nominal-to-soft"), tuners=TUNERS,
-                               controllers=("hybrid", "pi", "fixed", "time-optimal"),
-                               seeds=(0, 1), iterations=3, particles=4, plant="toy"),)),
-    "quick": Study(name="quick", description="The MuJoCo plant: nominal and the paper's change "
-                   "1000 → 200, PSO and random search, 2 seeds, a tiny budget.",
-                   grids=(Grid(scenarios=("nominal", "nominal-to-soft"),
-                               tuners=("pso", "random"),
-                               controllers=("hybrid", "time-optimal"), seeds=(0, 1),
-                               iterations=3, particles=4),)),
-    "benchmark": Study(
-        name="benchmark",
-        description="Every tuner on every object; every controller against the speed-limited "
-                    "floor; the offline optimum per object (docs/benchmark.md).",
-        grids=(
-            Grid(scenarios=BENCH_OBJECTS, tuners=TUNERS, controllers=("hybrid",),
-                 seeds=BENCH_SEEDS, iterations=BENCH_ITERATIONS, particles=BENCH_PARTICLES),
-            Grid(scenarios=BENCH_OBJECTS, tuners=("pso",),
-                 controllers=("hybrid", "impedance", "pi", "fixed", "time-optimal"),
-                 seeds=CONTROLLER_SEEDS, iterations=BENCH_ITERATIONS,
-                 particles=BENCH_PARTICLES),
-            Grid(scenarios=BENCH_OBJECTS, tuners=("de",), controllers=("hybrid",), seeds=(0,),
-                 mode="batch", reevaluate_best=False, **REFERENCE),
-        )),
-}
-
 
 def cycles_to_within(costs: list[float], reference: float, *, within: float = WITHIN) -> float:
     """1-based grip cycle at which the best cost so far came within ``within`` of
@@ -364,3 +336,36 @@ def write_benchmark(result, path: Path, *, command: str) -> Path:
     with atomic_output(str(path)) as tmp:
         Path(tmp).write_text(benchmark_markdown(result, command=command))
     return path
+
+
+#: The ready-made studies of ``scripts/study.py --suite``; "reproduction" is the paper's
+#: (:class:`~pso_mujoco.studies.reproduction.ReproductionStudy`, also
+#: ``scripts/reproduce_paper.py``).
+SUITES: dict[str, Definition] = {
+    "smoke": Study(name="smoke", description="The toy plant (pso_mujoco.studies.toy): every "
+                   "tuner and controller, 2 seeds, a tiny budget.",
+                   grids=(Grid(scenarios=("nominal", "nominal-to-soft"), tuners=TUNERS,
+                               controllers=("hybrid", "pi", "fixed", "time-optimal"),
+                               seeds=(0, 1), iterations=3, particles=4, plant="toy"),)),
+    "quick": Study(name="quick", description="The MuJoCo plant: nominal and the paper's change "
+                   "1000 → 200, PSO and random search, 2 seeds, a tiny budget.",
+                   grids=(Grid(scenarios=("nominal", "nominal-to-soft"),
+                               tuners=("pso", "random"),
+                               controllers=("hybrid", "time-optimal"), seeds=(0, 1),
+                               iterations=3, particles=4),)),
+    "benchmark": Study(
+        name="benchmark", page=write_benchmark, docs="docs/benchmark.md",
+        description="Every tuner on every object; every controller against the speed-limited "
+                    "floor; the offline optimum per object (docs/benchmark.md).",
+        grids=(
+            Grid(scenarios=BENCH_OBJECTS, tuners=TUNERS, controllers=("hybrid",),
+                 seeds=BENCH_SEEDS, iterations=BENCH_ITERATIONS, particles=BENCH_PARTICLES),
+            Grid(scenarios=BENCH_OBJECTS, tuners=("pso",),
+                 controllers=("hybrid", "impedance", "pi", "fixed", "time-optimal"),
+                 seeds=CONTROLLER_SEEDS, iterations=BENCH_ITERATIONS,
+                 particles=BENCH_PARTICLES),
+            Grid(scenarios=BENCH_OBJECTS, tuners=("de",), controllers=("hybrid",), seeds=(0,),
+                 mode="batch", reevaluate_best=False, **REFERENCE),
+        )),
+    "reproduction": ReproductionStudy(settings=Settings()),
+}
