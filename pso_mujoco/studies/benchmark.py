@@ -468,67 +468,124 @@ def memory(size: Size, work: Workload) -> dict:
 
 
 # --- the study runner --------------------------------------------------------------------
-#: The runner's overhead goal: worker time it adds per run at 2 workers, over the run's own.
+#: The runner's overhead goal at 2 workers: its wall over the same runs called directly
+#: on 2 processes, less one.
 RUNNER_OVERHEAD_GOAL = 0.05
+RUNNER_REPEATS = 3  # interleaved (direct, runner) pairs at 2 workers (1 at the others)
 
 
 def runner_grid(size: Size):
-    """The runner's workload: nominal, PSO and the hybrid, several seeds, a small budget."""
+    """The runner's workload, a small sweep: nominal, PSO and the hybrid, 16 seeds of
+    12 × 6 online (about 2 s a run here, 80 grip cycles)."""
     from pso_mujoco.studies.runner import Grid, Study
 
     full = size.particles >= 24
     return Study(name="bench-runner", grids=(Grid(
         scenarios=("nominal",), tuners=("pso",), controllers=("hybrid",),
-        seeds=tuple(range(12 if full else 2)), iterations=4 if full else 2,
-        particles=6 if full else 2),))
+        seeds=tuple(range(16 if full else 2)), iterations=6 if full else 2,
+        particles=12 if full else 2),))
+
+
+def _warm() -> int:
+    """A worker's warm-up: the run's imports and C libraries (what a run would load)."""
+    import pso_mujoco.evaluate.online  # noqa: F401
+    from pso_mujoco.evaluate import native_control
+    from pso_mujoco.model import native
+
+    native.unavailable_reason()
+    native_control.unavailable_reason()
+    return os.getpid()
+
+
+def _direct_chunk(configs: list) -> float:
+    """The runs called directly, one after another: their wall seconds (in the worker)."""
+    from pso_mujoco.studies.runner import simulate
+
+    start = time.perf_counter()
+    for config in configs:
+        simulate(config)
+    return time.perf_counter() - start
 
 
 def runner_overhead(size: Size, work: Workload | None = None) -> dict:
     """The study runner against calling the run function directly, and its throughput.
 
     *Direct*: :func:`~pso_mujoco.studies.runner.simulate` of every run of
-    :func:`runner_grid`, one after another in this process (the evaluator's work, nothing
+    :func:`runner_grid`: at 1 worker one after another in this process; at 2 workers on 2
+    processes that are already started and warm (imports and C libraries loaded), each
+    calling it on half of the runs (the evaluator's work, on the same hardware, nothing
     else). *Runner*: :func:`~pso_mujoco.studies.runner.run_study` of the same grid (no
-    report), on 1 process (this one), 2 local processes ('spawn') and an embedded Ray with
-    2 CPUs (Ray's start timed apart). Throughput is grip cycles (learning and measured)
-    per wall second. Overhead per run is the worker time the runner adds,
-    (workers × wall − direct) / runs, pool start and imports included, also as a share of
-    a run's direct time (goal :data:`RUNNER_OVERHEAD_GOAL` at 2 workers); split into what
-    each run costs more inside its worker (``per_run_share``) and the sweep's fixed cost
-    (``fixed_s`` of worker time: the pool's start and imports, and the idle tail while the
-    last run finishes), which a longer sweep spreads thinner.
+    report) on 1 process (this one), 2 local processes ('spawn', their start and imports
+    counted against the runner) and an embedded Ray with 2 CPUs (Ray's own start timed
+    apart). At 2 local workers :data:`RUNNER_REPEATS` interleaved (direct, runner) pairs
+    run, so both see the same load (one pair at the others), and the median of the
+    pairs' ratios is reported:
+    ``overhead_share`` = runner wall / direct wall − 1 (goal
+    :data:`RUNNER_OVERHEAD_GOAL` at 2 workers), and as seconds of worker time per run;
+    split into what a run costs more inside its worker (``per_run_share``) and the
+    sweep's fixed cost (``fixed_s`` of wall: the pool's start and imports, dispatch, the
+    idle tail), which a longer sweep spreads thinner. Throughput is grip cycles
+    (learning and measured) per wall second.
     """
     import io
+    import multiprocessing
     import tempfile
+    from concurrent.futures import ProcessPoolExecutor
 
-    from pso_mujoco.studies.runner import expand, run_study, simulate
+    from pso_mujoco.studies.runner import expand, run_study
 
     study = runner_grid(size)
     configs = expand(study)
-    start = time.perf_counter()
-    cycles = sum(simulate(config)["metrics"]["cycles"] + 1 for config in configs)
-    direct = time.perf_counter() - start
-    out = {"runs": len(configs), "cycles": cycles, "direct_s": direct,
-           "direct": {"cycles_per_s": cycles / direct}}
+    out: dict = {"runs": len(configs), "repeats": RUNNER_REPEATS}
 
-    def timed(label: str, workers: int, backend: str = "local") -> None:
+    def runner_wall(workers: int, backend: str = "local") -> tuple[float, float]:
+        """(wall, the runs' own time inside the workers)."""
         with tempfile.TemporaryDirectory() as folder:
             begin = time.perf_counter()
             result = run_study(study, out=Path(folder), workers=workers, backend=backend,
                                progress=False, report=False, stream=io.StringIO())
             wall = time.perf_counter() - begin
-        inside = sum(record["wall_s"] for record in result.records)  # in the workers
-        per_run = (workers * wall - direct) / len(configs)
-        out[label] = {"workers": workers, "wall_s": wall, "cycles_per_s": cycles / wall,
-                      "overhead_s_per_run": per_run,
-                      "overhead_share": per_run / (direct / len(configs)),
-                      # the per-run share: a run's time in its worker against direct, plus
-                      # dispatch; and the sweep's fixed cost (pool start, imports, the tail)
-                      "per_run_share": (inside - direct) / direct,
-                      "fixed_s": workers * wall - inside}
+        out["cycles"] = sum(r["metrics"]["cycles"] + 1 for r in result.records)
+        return wall, sum(r["wall_s"] for r in result.records)
 
-    timed("local_1", 1)
-    timed("local_2", 2)
+    def direct_wall(workers: int) -> tuple[float, float]:
+        """(wall, the runs' own time inside the processes)."""
+        if workers == 1:
+            wall = _direct_chunk(configs)
+            return wall, wall
+        with ProcessPoolExecutor(max_workers=workers,
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            # warm-ups enough to start and warm every worker before the clock starts
+            pids = {f.result() for f in [pool.submit(_warm) for _ in range(4 * workers)]}
+            chunks = [configs[i::workers] for i in range(workers)]
+            begin = time.perf_counter()
+            inside = sum(pool.map(_direct_chunk, chunks))
+            wall = time.perf_counter() - begin
+        out["direct_workers_warmed"] = len(pids)
+        return wall, inside
+
+    def measured(label: str, workers: int, backend: str = "local", repeats: int = 1) -> None:
+        pairs = [(direct_wall(workers), runner_wall(workers, backend)) for _ in range(repeats)]
+        ratios_ = sorted(r[0] / d[0] for d, r in pairs)
+        share = float(np.median(ratios_)) - 1.0
+        direct = float(np.median([d[0] for d, _ in pairs]))
+        runner = float(np.median([r[0] for _, r in pairs]))
+        inside = float(np.median([r[1] / d[1] for d, r in pairs])) - 1.0
+        out[label] = {"workers": workers, "backend": backend,
+                      "pairs_s": [[d[0], r[0]] for d, r in pairs],
+                      "direct_wall_s": direct, "wall_s": runner,
+                      "direct_cycles_per_s": out["cycles"] / direct,
+                      "cycles_per_s": out["cycles"] / runner,
+                      "overhead_share": share,
+                      "overhead_s_per_run": share * direct * workers / len(configs),
+                      # inside the workers: a run's own time with the runner over without
+                      "per_run_share": inside,
+                      # the rest: the pool's start and imports, dispatch, the idle tail
+                      "fixed_s": share * direct - inside * direct}
+
+    runner_wall(1)  # warm this process (imports, C libraries) and count the cycles
+    measured("local_1", 1)
+    measured("local_2", 2, repeats=RUNNER_REPEATS)
     try:
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         import ray
@@ -539,7 +596,7 @@ def runner_overhead(size: Size, work: Workload | None = None) -> dict:
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     ray_start = time.perf_counter() - begin
     try:
-        timed("ray_2", 2, backend="ray")
+        measured("ray_2", 2, backend="ray")
     finally:
         ray.shutdown()
     out["ray_2"]["ray_start_s"] = ray_start
@@ -550,24 +607,23 @@ def _runner_rows(r: dict) -> list[str]:
     if "runner" not in r:
         return []
     u = r["runner"]
-    ray_ = u["ray_2"]
-    ray_cell = (f"{ray_['cycles_per_s']:.1f}" if "cycles_per_s" in ray_ else ray_["skipped"])
-    rows = [f"| study runner ({u['runs']} runs, {u['cycles']} grip cycles): grip cycles per "
-            f"second, direct / 1 process / 2 processes / local Ray (2 CPUs) | "
-            f"{u['direct']['cycles_per_s']:.1f} / {u['local_1']['cycles_per_s']:.1f} / "
-            f"{u['local_2']['cycles_per_s']:.1f} / {ray_cell} |"]
+    rows = []
     for label, name in (("local_1", "1 process"), ("local_2", "2 processes"),
                         ("ray_2", "local Ray, 2 CPUs")):
-        if "overhead_share" in u[label]:
-            extra = (f"; Ray's start {u[label]['ray_start_s']:.1f} s apart"
-                     if "ray_start_s" in u[label] else "")
-            goal = (f" (goal <= {RUNNER_OVERHEAD_GOAL:.0%})" if label == "local_2" else "")
-            rows.append(f"| study runner overhead per run, {name}{goal}: all in / per run "
-                        f"in the worker, and the sweep's fixed cost | "
-                        f"{u[label]['overhead_share']:.1%} "
-                        f"({u[label]['overhead_s_per_run']:.2f} s per run) / "
-                        f"{u[label]['per_run_share']:.1%}; {u[label]['fixed_s']:.1f} s of "
-                        f"worker time{extra} |")
+        m = u[label]
+        if "skipped" in m:
+            rows.append(f"| study runner, {name} | {m['skipped']} |")
+            continue
+        extra = f"; Ray's start {m['ray_start_s']:.1f} s apart" if "ray_start_s" in m else ""
+        pairs = len(m["pairs_s"])
+        how = f"median of {pairs} interleaved pairs" if pairs > 1 else "one pair"
+        rows.append(f"| study runner ({u['runs']} runs, {u['cycles']} grip cycles), {name}: "
+                    f"all-in overhead over the direct calls on as many processes "
+                    f"({how}), of which inside the runs / the sweep's fixed cost; grip cycles per "
+                    f"second direct / runner | {m['overhead_share']:+.1%} "
+                    f"({m['overhead_s_per_run']:+.2f} s of worker time per run), "
+                    f"{m['per_run_share']:+.1%} / {m['fixed_s']:.1f} s; "
+                    f"{m['direct_cycles_per_s']:.1f} / {m['cycles_per_s']:.1f}{extra} |")
     return rows
 
 
@@ -630,6 +686,13 @@ def targets(results: dict, *, quick: bool = False) -> list[dict]:
                                  f"simulated in {grip['wall_s']:.1f} s; the job alone "
                                  f"{grip['job_realtime_factor']:.1f}x)",
                      "pass": grip["realtime_factor"] >= TARGET_GRIP_RTF})
+    runner = results.get("runner", {}).get("local_2")
+    if runner is not None:
+        rows.append({"target": f"study runner overhead at 2 workers <= "
+                               f"{RUNNER_OVERHEAD_GOAL:.0%} over calling the run function "
+                               f"directly on 2 processes ({results['runner']['runs']} runs)",
+                     "measured": f"{runner['overhead_share']:+.1%}",
+                     "pass": runner["overhead_share"] <= RUNNER_OVERHEAD_GOAL})
     if quick:
         for row in rows:
             row["pass"] = None
