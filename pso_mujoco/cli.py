@@ -127,7 +127,8 @@ def build_parser() -> Parser:
                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--object", type=_object, default="soft",
                    help="object to grip: soft 200 N/m, nominal 1000 N/m, hard 5000 N/m, "
-                        "sponge (deformable, stiffening), or the path of your own object "
+                        "sponge (deformable, stiffening), gel (viscoelastic: 1000 N/m "
+                        "relaxing to 500 N/m, tau 0.5 s), or the path of your own object "
                         "MJCF, PATH.xml (default: soft)")
     p.add_argument("--force", type=_force, default=10.0, help="force command in N (default 10)")
     p.add_argument("--iterations", type=positive_int, default=12,

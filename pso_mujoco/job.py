@@ -564,6 +564,9 @@ def _draw_grip(axes, final: FinalGrip, *, color: str, label: str, shade: bool) -
 
 
 def _object_text(obj: ObjectParams) -> str:
+    if obj.kind == "sls":  # viscoelastic: instantaneous -> long-term stiffness
+        return (f"{obj.name} ({obj.instantaneous_stiffness:g} → {obj.stiffness:g} N/m, "
+                f"τ {obj.relaxation_time:g} s)")
     return obj.name if math.isnan(obj.stiffness) else f"{obj.name} ({obj.stiffness:g} N/m)"
 
 

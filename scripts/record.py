@@ -64,7 +64,8 @@ def main(argv: list[str] | None = None) -> int:
         if spec.sensors:
             raise UsageError(f"argument --plant: {args.plant} sets [sensors]; the log's noise "
                              "is --noise's (remove the section here)")
-        names = [n for n, o in OBJECTS.items() if o.kind == "spring"] + list(spec.object_names)
+        names = [n for n, o in OBJECTS.items() if o.kind == "spring"] + [
+            n for n in spec.object_names if spec.object(n).kind == "spring"]
         if args.object not in names:
             from pso_mujoco.model.params import _unknown_name_message
 

@@ -185,7 +185,7 @@ def test_rendering_failure_keeps_summary_and_figure(tmp_path, monkeypatch, capsy
     ("argv", "message"),
     [
         (["--object", "sofft"], "argument --object: unknown object 'sofft': expected one of "
-                                "soft, nominal, hard, sponge; did you mean 'soft'?"),
+                                "soft, nominal, hard, sponge, gel; did you mean 'soft'?"),
         (["--force", "0"], "argument --force: expected a force > 0 N"),
         (["--force", "-3"], "argument --force: expected a force > 0 N"),
         (["--force", "200"], "below the load-cell rating 147.1 N, got 200"),

@@ -321,7 +321,7 @@ def test_grip_knows_a_plant_files_objects(capsys, tmp_path):
     assert "unknown object 'foam'" in capsys.readouterr().err
     assert main(["--plant", GEARMOTOR, "--object", "fome", "--out", str(tmp_path),
                  "--no-video"]) == 2
-    assert "expected one of soft, nominal, hard, sponge, foam; did you mean 'foam'?" in (
+    assert "expected one of soft, nominal, hard, sponge, gel, foam; did you mean 'foam'?" in (
         capsys.readouterr().err)
 
 

@@ -19,6 +19,7 @@ __all__ = [
     "ENCODER_COUNTS_PER_REV",
     "JAW_END_MARGIN",
     "LOAD_CELL_RATING_N",
+    "MAXWELL_NODE_MASS",
     "MotorParams",
     "OBJECTS",
     "OBJECT_KINDS",
@@ -32,6 +33,7 @@ __all__ = [
     "DEFAULT_DRIVE",
     "DEFAULT_SIM",
     "check_swap",
+    "maxwell_arm",
     "MOTOR_BACKENDS",
     "MOTOR_CODES",
     "object_params",
@@ -184,7 +186,7 @@ class SimParams:
 DEFAULT_SIM = SimParams(timestep=5e-4, integrator="euler")
 
 
-OBJECT_KINDS = ("spring", "flex", "user")
+OBJECT_KINDS = ("spring", "flex", "user", "sls")
 
 
 @dataclass(frozen=True)
@@ -194,10 +196,19 @@ class ObjectParams:
     ``kind="user"`` is a user's own object MJCF at ``path`` (see
     :func:`pso_mujoco.model.scene.load_user_object`); its stiffness and max_compression
     are what the file declares, or nan where it declares nothing.
+
+    ``kind="sls"`` is a viscoelastic pad, a standard linear solid (Zener): the spring
+    pad's geometry, its spring ``stiffness`` the long-term stiffness K∞, in parallel with
+    a Maxwell arm (a spring K1 in series with a dashpot c1), given as a user measures it:
+    ``instantaneous_stiffness`` K0 = K∞ + K1 (> K∞) and ``relaxation_time`` τ = c1/K1, the
+    time constant of a held squeeze's relaxation to K∞ (:func:`maxwell_arm`). ``damping``
+    is the pad's own (parallel) damping, as on a spring pad. Both fields are 0 on the
+    other kinds.
     """
 
     name: str
-    kind: str  # "spring" (pad on a slide spring), "flex" (flexcomp) or "user" (a user's MJCF)
+    kind: str  # "spring" (pad on a slide spring), "flex" (flexcomp), "user" (a user's MJCF)
+    # or "sls" (viscoelastic pad; stiffness: the long-term K∞)
     stiffness: float  # N/m, spring rate of the object (flex: small-strain estimate; user: nan
     # if not declared)
     damping: float  # N·s/m, object's internal damping
@@ -205,11 +216,13 @@ class ObjectParams:
     # not declared)
     description: str
     path: str = ""  # the object's MJCF file (user objects only)
+    instantaneous_stiffness: float = 0.0  # N/m, K0 = K∞ + K1 of an "sls" object (else 0)
+    relaxation_time: float = 0.0  # s, τ = c1/K1 of an "sls" object (else 0)
 
     def __post_init__(self) -> None:
         if self.kind not in OBJECT_KINDS:
             raise ValueError(
-                f"ObjectParams.kind must be 'spring', 'flex' or 'user', got {self.kind!r}")
+                f"ObjectParams.kind must be 'spring', 'flex', 'user' or 'sls', got {self.kind!r}")
         if self.kind == "user":
             if not (isinstance(self.path, str) and self.path):
                 raise ValueError(f"ObjectParams.path: a user object needs its MJCF file, got "
@@ -223,6 +236,18 @@ class ObjectParams:
             _require_positive("ObjectParams.max_compression", self.max_compression, "m")
         if not (math.isfinite(self.damping) and self.damping >= 0):
             raise ValueError(f"ObjectParams.damping must be finite and >= 0, got {self.damping!r}")
+        if self.kind == "sls":
+            _require_positive("ObjectParams.relaxation_time", self.relaxation_time, "s")
+            _require_positive("ObjectParams.instantaneous_stiffness",
+                              self.instantaneous_stiffness, "N/m")
+            if not self.instantaneous_stiffness > self.stiffness:
+                raise ValueError(
+                    f"ObjectParams.instantaneous_stiffness (K0, {self.instantaneous_stiffness!r}"
+                    f" N/m) must exceed the long-term stiffness (K∞, {self.stiffness!r} N/m) of "
+                    "a viscoelastic object")
+        elif (self.instantaneous_stiffness, self.relaxation_time) != (0.0, 0.0):
+            raise ValueError(f"ObjectParams.instantaneous_stiffness and relaxation_time are for "
+                             f"kind 'sls' only; a {self.kind} object leaves them 0")
 
 
 #: m of free play a spring pad's joint has past its rest length (its range's upper end).
@@ -238,11 +263,35 @@ def spring_joint(obj: ObjectParams) -> tuple[float, float, tuple[float, float]]:
     return obj.stiffness, obj.damping, (-obj.max_compression, SPRING_FREE_PLAY)
 
 
+#: kg, the Maxwell arm's internal node of an "sls" object (between its spring K1 and its
+#: dashpot c1; the ideal element has none). A slide joint needs a mass; MuJoCo's Euler step
+#: treats the dashpot (joint damping) implicitly, so the node's fast mode c1/m (2.5e8 1/s on
+#: the gel) is stable (at steps under 2τ). The node's only trace is m·s² in m·s² + c1·s + K1: it
+#: shortens the relaxation time by m·K1/c1², 8e-9 on the gel (0.8 % even at 1 kg; the
+#: Euler step's own error on it is −h/(2τ), −0.05 % at 0.5 ms). README, "Design choices";
+#: tests/test_viscoelastic.py.
+MAXWELL_NODE_MASS = 1e-6
+
+
+def maxwell_arm(obj: ObjectParams) -> tuple[float, float]:
+    """An "sls" object's Maxwell arm: (spring K1 = K0 − K∞ N/m, dashpot c1 = K1·τ N·s/m).
+
+    Relations of the standard linear solid: a squeeze x0 held from t = 0 pushes back with
+    F(t) = K∞·x0 + K1·x0·exp(−t/τ); a force F held from t = 0 creeps to F/K∞ with the time
+    constant τ_creep = c1·(K∞ + K1)/(K∞·K1) = τ·K0/K∞ (from F/K0 at once).
+    """
+    if obj.kind != "sls":
+        raise ValueError(f"maxwell_arm: {obj.name!r} is a {obj.kind} object, not an sls one")
+    k1 = obj.instantaneous_stiffness - obj.stiffness
+    return k1, k1 * obj.relaxation_time
+
+
 def check_swap(current: ObjectParams, new: ObjectParams, *, what: str = "swap_object") -> None:
     """Raise ValueError unless ``new`` can replace ``current`` mid-run (both spring objects).
 
     The spring pads share one geometry, so a swap writes :func:`spring_joint` into the
-    model; the sponge and user objects have bodies of their own (make a new plant).
+    model; the sponge, viscoelastic (sls) and user objects have bodies of their own (make
+    a new plant).
     """
     for obj in (current, new):
         if obj.kind != "spring":
@@ -269,6 +318,10 @@ def _pad_damping(stiffness: float) -> float:
 #: damped pad (ζ ≈ 0.1) rings at √(k/m_pad), and even a critically damped one (ζ = 1), jolted
 #: by bang-bang switching, runs ahead of the jaw, loses contact and hits it again: load-cell
 #: spikes of 2-4 N that a real compliant object does not give.
+#: The gel's numbers are chosen, not a measured material: its instantaneous stiffness is
+#: nominal's (the close is nominal's), and half of it relaxes with τ = 0.5 s, inside the grip
+#: cycle's 1 s hold: a 10 N squeeze held still keeps 5.7 N after 1 s, so the force control
+#: must keep closing through the hold (some 5 mm in 1 s). Its pad is damped as the others.
 OBJECTS: dict[str, ObjectParams] = {
     obj.name: obj
     for obj in (
@@ -304,6 +357,18 @@ OBJECTS: dict[str, ObjectParams] = {
             damping=0.0,  # N·s/m; the foam's loss is joint frictionloss in sponge.xml
             max_compression=0.060,  # m, nominal usable squeeze
             description="deformable flexcomp sponge, stiffening with compression",
+        ),
+        ObjectParams(
+            name="gel",
+            kind="sls",
+            stiffness=500.0,  # N/m, K∞: a held 10 N settles at 20 mm of squeeze
+            instantaneous_stiffness=1000.0,  # N/m, K0 = K∞ + K1: nominal's, at first touch
+            relaxation_time=0.5,  # s, τ: a held squeeze loses 63 % of its excess force in
+            # 0.5 s, within the 1 s hold (a 10 N squeeze held still: 5.7 N after 1 s)
+            damping=_pad_damping(1000.0),  # N·s/m: ζ = 2 on the pad at K0, as the pads
+            max_compression=0.060,  # m: 30 N at the stop, relaxed
+            description="viscoelastic pad (standard linear solid), 1000 N/m relaxing to "
+                        "500 N/m, tau 0.5 s",
         ),
     )
 }

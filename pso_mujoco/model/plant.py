@@ -102,7 +102,8 @@ class Plant(callbacks.CallbackScope):
         self._screw_mocap = int(m.body_mocapid[m.body(NAMES.screw).id])
         self._touch_adr = int(m.sensor_adr[m.sensor(NAMES.load_cell).id])
         self._encoder_adr = int(m.sensor_adr[m.sensor(NAMES.encoder).id])
-        self._spring = m.joint(NAMES.object_spring).id if config.object.kind == "spring" else -1
+        self._spring = (m.joint(NAMES.object_spring).id
+                        if config.object.kind in ("spring", "sls") else -1)  # the pad's joint
         self._object_geoms, self._object_flexes = object_geoms(m)
         self._object_bits: dict | None = None  # saved contact bits while the object is removed
 
@@ -245,7 +246,8 @@ class Plant(callbacks.CallbackScope):
 
     @property
     def object_compression(self) -> float:
-        """Squeeze of a spring object from its rest length (m); nan for other objects."""
+        """Squeeze of a spring (or sls) object's pad from its rest length (m); nan for other
+        objects."""
         if self._spring < 0:
             return math.nan
         return -float(self.data.qpos[self.model.jnt_qposadr[self._spring]])
@@ -322,7 +324,7 @@ class Plant(callbacks.CallbackScope):
             self._object_bits = None
 
     def _require_spring(self, what: str) -> None:
-        if self._spring < 0:
+        if self.config.object.kind != "spring":  # an sls pad's joint is only its K∞
             raise ValueError(f"{what}: object {self.config.object.name!r} is not a spring object")
 
     # --- visuals ------------------------------------------------------------------------

@@ -141,12 +141,20 @@ _SENSORS = {
     "force_cutoff": _Key("frequency", required=False, zero=True),  # Hz, 0: no filter
     "encoder_counts": _Key("int", required=False, zero=True),  # per rev, 0: exact angle
 }
+#: The kinds of object a plant file's [objects.NAME] may be: a spring pad, or a viscoelastic
+#: pad (a standard linear solid, ObjectParams kind "sls"; README, "Design choices").
+OBJECT_FILE_KINDS = ("spring", "sls")
+
 _OBJECT = {
-    "stiffness": _Key("stiffness"),
+    "kind": _Key("choice", required=False, choices=OBJECT_FILE_KINDS),  # default "spring"
+    "stiffness": _Key("stiffness"),  # sls: the long-term K∞
     "max_compression": _Key("length", high=MAX_SQUEEZE),
     "damping": _Key("damping", required=False, zero=True),  # default: the pad's ζ = 2
+    "instantaneous_stiffness": _Key("stiffness", required=False),  # sls only: K0 = K∞ + K1
+    "relaxation_time": _Key("time", required=False),  # sls only: τ of a held squeeze
     "description": _Key("str", required=False),
 }
+_SLS_KEYS = ("instantaneous_stiffness", "relaxation_time")
 _TABLES = {"motor": _MOTOR, "drive": _DRIVE, "simulation": _SIMULATION,
            "sensors": _SENSORS, "objects": None}
 _TOP = (*_TABLES, "description")
@@ -208,8 +216,9 @@ class PlantSpec:
     takes the automatic step (:func:`automatic_timestep`); a given one must keep the step
     rule (:func:`timestep_problem`). ``sensors``: (name, value) pairs of
     :data:`SENSOR_FIELDS` the plant sets (empty: the plant says nothing about its
-    sensors). ``objects``: spring objects of the plant's own, by name, in addition to the
-    built-in ones. ``source``: the file it was read from ("" if built in Python).
+    sensors). ``objects``: spring (or viscoelastic "sls") objects of the plant's own, by
+    name, in addition to the built-in ones. ``source``: the file it was read from ("" if
+    built in Python).
     """
 
     motor: MotorParams = TABLE_I
@@ -244,9 +253,10 @@ class PlantSpec:
         object.__setattr__(self, "objects", tuple(self.objects))
         objects = {}
         for obj in self.objects:
-            if not (isinstance(obj, ObjectParams) and obj.kind == "spring"):
-                raise ValueError(f"PlantSpec.objects: {obj!r} is not a spring ObjectParams "
-                                 "(a plant file's objects are spring pads)")
+            if not (isinstance(obj, ObjectParams) and obj.kind in OBJECT_FILE_KINDS):
+                raise ValueError(f"PlantSpec.objects: {obj!r} is not a spring or sls "
+                                 "ObjectParams (a plant file's objects are spring or "
+                                 "viscoelastic pads)")
             if obj.name in OBJECTS or obj.name in objects:
                 raise ValueError(f"PlantSpec.objects: the name {obj.name!r} is taken "
                                  f"(built in: {', '.join(OBJECTS)})")
@@ -457,6 +467,13 @@ class _Reader:
                                 f"{_kind(table)}")
             got = self.table(where, table, _OBJECT)
             stiffness = got["stiffness"]
+            if got.get("kind", "spring") == "sls":
+                out.append(self._sls_object(where, name, got))
+                continue
+            extra = [key for key in _SLS_KEYS if key in got]
+            if extra:
+                raise self.fail(f"{where}.{extra[0]}", "only for a viscoelastic object: add "
+                                'kind = "sls" (or remove the key)')
             out.append(ObjectParams(
                 name=name, kind="spring", stiffness=stiffness,
                 damping=got.get("damping", _pad_damping(stiffness)),
@@ -464,6 +481,26 @@ class _Reader:
                 description=got.get("description", f"spring pad, {stiffness:g} N/m "
                                                    f"({self.path})")))
         return tuple(out)
+
+    def _sls_object(self, where: str, name: str, got: dict) -> ObjectParams:
+        """A viscoelastic pad: stiffness is the long-term K∞, instantaneous_stiffness K0."""
+        for key in _SLS_KEYS:
+            if key not in got:
+                raise self.fail(f"{where}.{key}", 'missing: kind = "sls" needs '
+                                f"{' and '.join(_SLS_KEYS)} (this one in "
+                                f"{_or(UNITS[_OBJECT[key].quantity])})")
+        relaxed, instant = got["stiffness"], got["instantaneous_stiffness"]
+        if not instant > relaxed:
+            raise self.fail(f"{where}.instantaneous_stiffness", f"must exceed stiffness (the "
+                            f"long-term stiffness, {relaxed:g} N/m), got {instant:g} N/m")
+        tau = got["relaxation_time"]
+        return ObjectParams(
+            name=name, kind="sls", stiffness=relaxed, instantaneous_stiffness=instant,
+            relaxation_time=tau, damping=got.get("damping", _pad_damping(instant)),
+            max_compression=got["max_compression"],
+            description=got.get("description", f"viscoelastic pad, {instant:g} N/m relaxing "
+                                               f"to {relaxed:g} N/m, tau {tau:g} s "
+                                               f"({self.path})"))
 
 
 def _to_si(number: str, factor: Decimal | float) -> float:

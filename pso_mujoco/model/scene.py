@@ -38,6 +38,7 @@ from pso_mujoco.model import callbacks, native
 from pso_mujoco.model.params import (
     DEFAULT_DRIVE,
     DEFAULT_SIM,
+    MAXWELL_NODE_MASS,
     MOTOR_BACKENDS,
     OBJECTS,
     SPRING_PAD_MASS,
@@ -47,6 +48,7 @@ from pso_mujoco.model.params import (
     ObjectParams,
     SimParams,
     _unknown_name_message,
+    maxwell_arm,
     object_params,
     spring_joint,
 )
@@ -73,7 +75,7 @@ __all__ = [
 GRIPPER = "gripper/"
 OBJECT = "object/"
 
-_OBJECT_FILES = {"spring": "spring_pad.xml", "flex": "sponge.xml"}
+_OBJECT_FILES = {"spring": "spring_pad.xml", "flex": "sponge.xml", "sls": "spring_pad.xml"}
 
 
 @dataclass(frozen=True)
@@ -138,9 +140,11 @@ def build_spec(config: SceneConfig, *, strict: bool = True) -> mujoco.MjSpec:
                                strict=strict)
     else:
         obj = mujoco.MjSpec.from_file(model_path("objects/" + _OBJECT_FILES[config.object.kind]))
-    if config.object.kind == "spring":
+    if config.object.kind in ("spring", "sls"):
         _set_spring(obj.joint("spring"), config.object)
         obj.geom("pad").mass = SPRING_PAD_MASS  # kg
+    if config.object.kind == "sls":
+        _add_maxwell_arm(obj, config.object)
     spec.attach(obj, prefix=OBJECT, site=spec.site(GRIPPER + "object_mount"))
     return spec
 
@@ -247,6 +251,33 @@ def _set_spring(joint: mujoco.MjsJoint, obj: ObjectParams) -> None:
     joint.stiffness[0] = stiffness  # N/m
     joint.damping[0] = damping  # N·s/m
     joint.range = list(travel)  # m: the max compression, and free play past the rest length
+
+
+def _add_maxwell_arm(spec: mujoco.MjSpec, obj: ObjectParams) -> None:
+    """A viscoelastic pad's Maxwell arm, in parallel with its spring joint (K∞).
+
+    A node body beside the pad, on a slide joint ``maxwell`` (position y, m, like the
+    pad's x: −squeeze) with the dashpot c1 as joint damping, which MuJoCo's Euler step
+    integrates implicitly; and a fixed tendon ``maxwell_spring``, length x − y, with the
+    spring K1. The pad feels K∞·x + K1·(x − y); the node obeys m·ÿ = K1·(x − y) − c1·ẏ,
+    with m = MAXWELL_NODE_MASS (the ideal element has none: params.py says what it
+    costs). The node has no geom: the pad's contact is the spring pad's.
+    """
+    k1, c1 = maxwell_arm(obj)
+    node = spec.body("object").add_body(name="maxwell")
+    node.explicitinertial = True
+    node.mass = MAXWELL_NODE_MASS  # kg
+    node.inertia = [MAXWELL_NODE_MASS * 1e-6] * 3  # kg·m² (a 1 mm point: never turns)
+    # Inside the pad (a slide joint does not care where; and MjSpec.to_xml drops an
+    # inertial pos of 0, which the MJCF parser then refuses).
+    node.ipos = [0.095, 0.0, 0.0]  # m
+    joint = node.add_joint(name="maxwell", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0])
+    joint.damping[0] = c1  # N·s/m, the dashpot
+    tendon = spec.add_tendon(name="maxwell_spring")
+    tendon.wrap_joint("spring", 1.0)
+    tendon.wrap_joint("maxwell", -1.0)
+    tendon.stiffness[0] = k1  # N/m
+    tendon.springlength = [0.0, 0.0]  # m: unstretched with both at rest
 
 
 # --- objects: names, user files, contact geometry ----------------------------------------
