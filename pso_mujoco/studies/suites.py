@@ -47,13 +47,13 @@ __all__ = ["BENCH_ITERATIONS", "BENCH_OBJECTS", "BENCH_PARTICLES", "SUITES", "WI
            "benchmark_markdown", "cycles_to_within", "write_benchmark"]
 
 BENCH_OBJECTS = ("soft", "nominal", "hard", "sponge")
-BENCH_PARTICLES = 6  # the paper's 24, cut to fit the time
-BENCH_ITERATIONS = 6  # the paper's 12, cut to fit the time
+BENCH_PARTICLES = 12  # half the paper's 24, cut to fit the time
+BENCH_ITERATIONS = 8  # the paper's 12, cut to fit the time
 BENCH_SEEDS = tuple(range(10))
 CONTROLLER_SEEDS = tuple(range(5))
 REFERENCE = {"particles": 24, "iterations": 30}  # DE in batch mode: the offline optimum
 WITHIN = 0.05  # "within 5 % of the offline optimum"
-HALF = 20  # the grip cycle the tuners are also compared at (about half the budget)
+HALF = 50  # the grip cycle the tuners are also compared at (about half the budget)
 
 def cycles_to_within(costs: list[float], reference: float, *, within: float = WITHIN) -> float:
     """1-based grip cycle at which the best cost so far came within ``within`` of
