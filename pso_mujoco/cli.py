@@ -258,6 +258,12 @@ def parse(argv: list[str]) -> argparse.Namespace:
                          f"{args.threads} with --mode {args.mode}")
     if args.mode == "batch" and args.fault:
         raise UsageError("argument --fault: faults are injected in online mode only")
+    spec = args.plant_spec
+    if (args.motor == "native" or args.mode == "batch") and spec.current_limit and spec.thermal:
+        raise UsageError(f"argument --plant: plant file {args.plant}: a current limit with "
+                         "[motor.thermal] runs on the callback motor only: not with --motor "
+                         "native or --mode batch (the dcmotor's saturation clamps the torque, "
+                         "not the current it heats with)")
     if args.change_at is not None and not 1 <= args.change_at <= args.iterations:
         raise UsageError(f"argument --change-at: expected an iteration in 1..{args.iterations}"
                          f", got {args.change_at}")

@@ -129,6 +129,12 @@ class JobConfig:
             raise ValueError(f"threads must be an integer >= 1, got {self.threads!r}")
         if self.mode == "online" and self.threads != 1:
             raise ValueError(f"threads only applies to mode='batch', got threads={self.threads}")
+        native = "motor='native'" if self.motor == "native" else (
+            "mode='batch' (the native motor)" if self.mode == "batch" else None)
+        if native and spec.current_limit is not None and spec.thermal is not None:
+            raise ValueError(f"{native}: the plant's current limit with motor heating runs on the "
+                             "callback motor only (the dcmotor's saturation clamps the torque, "
+                             "not the current it heats with)")
         if self.mode == "batch" and self.faults:
             raise ValueError("faults are injected online only: mode='batch' runs independent "
                              "copies with no fault injection")

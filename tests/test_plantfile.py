@@ -160,7 +160,6 @@ def test_sensor_fields_are_the_sensor_models():
      "missing: [motor] needs resistance, inductance, torque_constant, back_emf_constant, "
      "viscous_friction, rotor_inertia (this one in H, mH or uH)"),
     (MOTOR, "[drive]", "missing: a plant file needs [motor] and [drive]"),
-    (MOTOR + DRIVE + 'current_limit = "3 A"\n', "drive.current_limit", "not supported yet"),
     (MOTOR + DRIVE + 'current_limit = "3 V"\n', "drive.current_limit", "unknown unit 'V'"),
     (MOTOR + DRIVE + "[sensors]\nencoder_counts = 10.5\n", "sensors.encoder_counts",
      "expected a whole number"),

@@ -400,6 +400,7 @@ class BatchEvaluator:
             motor_params, drive, sim = plant.motor, plant.drive, plant.sim
             if isinstance(object, str) and plant.object(object):  # the plant's own object
                 object = plant.object(object)
+        realism = plant.realism_options() if plant is not None else {}  # issue 14, item 2
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(
                 f"threads (the batch's thread pool, caller included) must be an int >= 1, "
@@ -413,7 +414,7 @@ class BatchEvaluator:
             control_code, law=law, sensors=sensors)
         self.scene = SceneConfig.make(  # userdata: room for the C controller's state
             object=object, motor="native", motor_params=motor_params, drive=drive, sim=sim,
-            userdata=CONTROLLER_USERDATA if self.control_code == "c" else 0)
+            userdata=CONTROLLER_USERDATA if self.control_code == "c" else 0, **realism)
         self.threads = threads
         self.sensors = sensors
         self.rng = rng

@@ -61,6 +61,7 @@ from pso_mujoco.model import callbacks
 from pso_mujoco.model.native import build as _build
 from pso_mujoco.model.params import _unknown_name_message
 from pso_mujoco.model.plant import NAMES
+from pso_mujoco.model.scene import current_address
 
 __all__ = ["CONTROL_CODES", "FIELDS", "SIZE", "SLOT", "TAG", "CannotChain",
            "NativeInStepControl", "NativeUnavailable", "choose", "coverage", "installed",
@@ -239,7 +240,7 @@ def layout(model: mujoco.MjModel, ratio: int) -> dict[str, float]:
     return {"ratio": float(ratio),
             "force_adr": float(model.sensor_adr[model.sensor(NAMES.load_cell).id]),
             "angle_adr": float(model.sensor_adr[model.sensor(NAMES.encoder).id]),
-            "motor": float(motor), "current_adr": float(model.actuator_actadr[motor]),
+            "motor": float(motor), "current_adr": float(current_address(model, motor)),
             "travel_adr": float(model.jnt_qposadr[model.joint(NAMES.carriage).id])}
 
 

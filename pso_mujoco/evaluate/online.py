@@ -56,6 +56,7 @@ from pso_mujoco.evaluate.faults import FaultInjector
 from pso_mujoco.model import callbacks
 from pso_mujoco.model.params import JAW_END_MARGIN, ObjectParams
 from pso_mujoco.model.plant import NAMES, Plant
+from pso_mujoco.model.scene import current_address
 
 __all__ = ["InStepControl", "InStepEvaluator", "guarded_cycle"]
 
@@ -86,7 +87,7 @@ class InStepControl(callbacks.CallbackScope):
         self._force_adr = int(m.sensor_adr[m.sensor(NAMES.load_cell).id])
         self._angle_adr = int(m.sensor_adr[m.sensor(NAMES.encoder).id])
         self._motor = int(m.actuator(NAMES.motor).id)
-        self._current_adr = int(m.actuator_actadr[self._motor])  # the current is the activation
+        self._current_adr = current_address(m, self._motor)  # the (last) activation
         self._travel_adr = int(m.jnt_qposadr[m.joint(NAMES.carriage).id])
         self._sample = self.sensors.sample if not sensors.is_ideal else None
         self._countdown = 0

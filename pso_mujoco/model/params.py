@@ -315,3 +315,91 @@ def object_params(name: str) -> ObjectParams:
         return OBJECTS[name]
     except KeyError:
         raise ValueError(_unknown_name_message("object", name, OBJECTS)) from None
+
+
+# --- issue 14, item 2: the motor drive's hardware realism (both off by default) --------------
+#: 1/K, the temperature coefficient of copper's resistance near room temperature (the
+#: annealed-copper standard, IEC 60028: 0.00393 /K at 20 °C): the value for a copper winding.
+COPPER_TEMPERATURE_COEFFICIENT = 0.00393
+
+
+@dataclass(frozen=True)
+class CurrentLimit:
+    """A driver current limit: the drive holds the armature current within ±``current``.
+
+    The callback backend clamps the current itself (MuJoCo's ``actrange`` on the current
+    activation, or the callback with motor heating on); the native ``<dcmotor>`` has only a
+    torque clamp, its ``saturation`` (README, "Motor drive realism"). At stall the jaw force
+    is ``N·Km·min(I_max, V/R)``, N = 2π/lead.
+    """
+
+    current: float  # I_max, A: |i| <= I_max (a datasheet's or a driver's setting)
+
+    def __post_init__(self) -> None:
+        _require_positive("CurrentLimit.current", self.current, "A")
+
+    def stall_force(self, motor: MotorParams, drive: DriveParams) -> float:
+        """Jaw force in N at zero speed and full voltage: N·Km·min(I_max, V/R)."""
+        stall_current = min(self.current, drive.supply_voltage / motor.resistance)
+        return drive.gear * motor.torque_constant * stall_current
+
+
+@dataclass(frozen=True)
+class ThermalParams:
+    """Motor heating: the winding's resistance rises with its temperature T (°C).
+
+        R(T) = R0·(1 + α (T − T0)),  C_th dT/dt = i² R(T) − (T − T_amb)/R_th
+
+    with R0 the motor's resistance (MotorParams.resistance, at T0). MuJoCo's ``<dcmotor>``
+    ``thermal`` model, whose state is the rise T − T_amb (README, "Motor drive realism").
+    The values are the user's (a datasheet's winding-to-ambient thermal resistance and
+    winding time constant); there is no default motor to take them from.
+    """
+
+    thermal_resistance: float  # R_th, K/W, winding to ambient
+    thermal_capacitance: float  # C_th, J/K, the winding's heat capacity
+    temperature_coefficient: float = COPPER_TEMPERATURE_COEFFICIENT  # α, 1/K, of R
+    reference_temperature: float = 25.0  # T0, °C, where R = R0 (datasheets: 25 °C)
+    ambient_temperature: float = 25.0  # T_amb, °C: the surroundings, and the start
+
+    def __post_init__(self) -> None:
+        _require_positive("ThermalParams.thermal_resistance", self.thermal_resistance, "K/W")
+        _require_positive("ThermalParams.thermal_capacitance", self.thermal_capacitance, "J/K")
+        alpha = self.temperature_coefficient
+        if not (isinstance(alpha, (int, float)) and math.isfinite(alpha) and alpha >= 0):
+            raise ValueError(f"ThermalParams.temperature_coefficient must be finite and >= 0 "
+                             f"(1/K), got {alpha!r}")
+        for name in ("reference_temperature", "ambient_temperature"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)
+                    and value > -273.15):
+                raise ValueError(f"ThermalParams.{name} must be finite and above absolute "
+                                 f"zero (°C, > -273.15), got {value!r}")
+
+    @property
+    def time_constant(self) -> float:
+        """R_th·C_th in s: the winding's thermal time constant with R held."""
+        return self.thermal_resistance * self.thermal_capacitance
+
+    def resistance(self, motor: MotorParams, temperature: float) -> float:
+        """R(T) in Ω at winding temperature ``temperature`` (°C)."""
+        return motor.resistance * (
+            1.0 + self.temperature_coefficient * (temperature - self.reference_temperature))
+
+    def constant_current_rise(self, motor: MotorParams, current: float, time: float,
+                              start: float = 0.0) -> float:
+        """K, T(t) − T_amb at a constant current, from the rise ``start`` at t = 0.
+
+        The ODE is linear then: C_th dθ/dt = a − b θ, a = i² R(T_amb), b = 1/R_th − i² R0 α,
+        so θ = θ_ss + (start − θ_ss) e^(−b t/C_th), θ_ss = a/b (b <= 0: thermal runaway,
+        no steady state; the exponential holds all the same).
+        """
+        a = current**2 * self.resistance(motor, self.ambient_temperature)
+        b = 1.0 / self.thermal_resistance - current**2 * motor.resistance * (
+            self.temperature_coefficient)
+        if b == 0.0:
+            return start + a * time / self.thermal_capacitance
+        return start + (a / b - start) * -math.expm1(-b * time / self.thermal_capacitance)
+
+
+__all__ += ["COPPER_TEMPERATURE_COEFFICIENT", "CurrentLimit", "ThermalParams"]

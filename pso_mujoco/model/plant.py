@@ -39,6 +39,7 @@ from pso_mujoco.model.scene import (
     GRIPPER,
     OBJECT,
     SceneConfig,
+    current_address,
     jaw_contact_travel,
     load_model,
     object_geoms,
@@ -94,7 +95,9 @@ class Plant(callbacks.CallbackScope):
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._motor = m.actuator(NAMES.motor).id
-        self._act = int(m.actuator_actadr[self._motor])
+        self._act = current_address(m, self._motor)  # the last activation: the current
+        # motor heating (config.thermal): the first activation, the rise above ambient
+        self._rise = int(m.actuator_actadr[self._motor]) if config.thermal else -1
         carriage = m.joint(NAMES.carriage)
         self._qpos_jaw = int(carriage.qposadr[0])
         self._qvel_jaw = int(carriage.dofadr[0])
@@ -210,8 +213,27 @@ class Plant(callbacks.CallbackScope):
 
     @property
     def current(self) -> float:
-        """Armature current (A): the motor actuator's activation."""
+        """Armature current (A): the motor actuator's (last) activation. On the native
+        backend with a current limit, the dcmotor's current, which its torque clamp does not
+        limit (README, "Motor drive realism")."""
         return float(self.data.act[self._act])
+
+    @property
+    def winding_temperature(self) -> float:
+        """Winding temperature (°C) with motor heating on: T_amb + the rise the motor's
+        first activation holds (reset and reset_open start it at T_amb again)."""
+        if self._rise < 0:
+            raise ValueError("winding_temperature: motor heating is off (SceneConfig.thermal "
+                             "None; a plant file's [motor.thermal] turns it on)")
+        return self.config.thermal.ambient_temperature + float(self.data.act[self._rise])
+
+    @property
+    def winding_resistance(self) -> float:
+        """Winding resistance R(T) (Ω): R0·(1 + α (T − T0)) with heating on, else R0."""
+        if self._rise < 0:
+            return self.config.motor_params.resistance
+        return self.config.thermal.resistance(self.config.motor_params,
+                                              self.winding_temperature)
 
     @property
     def jaw_position(self) -> float:

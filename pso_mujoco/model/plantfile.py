@@ -13,7 +13,8 @@ what is allowed. ``PlantSpec()`` is the paper's plant, today's default, exactly.
 Every dimensional value is a string with its unit, ``"30 mH"``, so that a datasheet's
 number cannot be read in the wrong unit; :data:`UNITS` lists the units each quantity
 takes. ``[motor]`` and ``[drive]`` are required, with every key they list but the
-driver's current limit; ``[simulation]``, ``[sensors]`` and ``[objects.NAME]`` are
+driver's current limit (``[drive] current_limit``) and motor heating (``[motor.thermal]``),
+both off when left out; ``[simulation]``, ``[sensors]`` and ``[objects.NAME]`` are
 optional. README, "Your own gripper: the plant file", documents the format;
 ``examples/paper.toml`` is the default plant written out.
 
@@ -40,10 +41,12 @@ from pso_mujoco.model.params import (
     DEFAULT_DRIVE,
     OBJECTS,
     TABLE_I,
+    CurrentLimit,
     DriveParams,
     MotorParams,
     ObjectParams,
     SimParams,
+    ThermalParams,
     _pad_damping,
     _unknown_name_message,
 )
@@ -117,6 +120,7 @@ class _Key:
     zero: bool = False  # 0 allowed (>= 0), else > 0
     high: float | None = None
     choices: tuple[str, ...] = ()
+    low: float | None = None  # an exclusive lower bound in SI other than 0 (temperatures)
 
 
 _MOTOR = {
@@ -130,7 +134,7 @@ _MOTOR = {
 _DRIVE = {
     "lead": _Key("lead"),
     "supply_voltage": _Key("voltage"),
-    "current_limit": _Key("current", required=False),  # read, then refused (see below)
+    "current_limit": _Key("current", required=False),  # I_max; left out: no limit
 }
 _SIMULATION = {
     "timestep": _Key("time", required=False),  # None: automatic (the step rule)
@@ -159,7 +163,7 @@ _OBJECT_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 def _normal_unit(text: str) -> str:
     """A unit as :data:`UNITS` spells it: · and spaces as *, ² as ^2, Ω as ohm, µ as u."""
     for old, new in (("·", "*"), ("⋅", "*"), ("²", "^2"), ("Ω", "ohm"), ("µ", "u"),
-                     ("μ", "u"), ("**2", "^2")):
+                     ("μ", "u"), ("**2", "^2"), ("°C", "degC")):
         text = text.replace(old, new)
     return re.sub(r"\s*\*\s*|\s+", "*", text.strip())
 
@@ -219,12 +223,18 @@ class PlantSpec:
     objects: tuple[ObjectParams, ...] = ()
     source: str = ""
     description: str = ""
+    current_limit: CurrentLimit | None = None  # [drive] current_limit; None: no limit
+    thermal: ThermalParams | None = None  # [motor.thermal]; None: no heating
     _objects: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name, kind in (("motor", MotorParams), ("drive", DriveParams)):
             if not isinstance(getattr(self, name), kind):
                 raise TypeError(f"PlantSpec.{name} must be a {kind.__name__}, "
+                                f"got {type(getattr(self, name)).__name__}")
+        for name, kind in (("current_limit", CurrentLimit), ("thermal", ThermalParams)):
+            if getattr(self, name) is not None and not isinstance(getattr(self, name), kind):
+                raise TypeError(f"PlantSpec.{name} must be a {kind.__name__} or None, "
                                 f"got {type(getattr(self, name)).__name__}")
         if self.sim is None:
             object.__setattr__(self, "sim", SimParams(timestep=automatic_timestep(self.motor),
@@ -263,8 +273,16 @@ class PlantSpec:
         return self._objects.get(name)
 
     def scene_options(self) -> dict:
-        """Keyword options of SceneConfig.make / Plant.make / the evaluators for this plant."""
-        return {"motor_params": self.motor, "drive": self.drive, "sim": self.sim}
+        """Keyword options of SceneConfig.make / Plant.make / the evaluators for this plant
+        (the drive realism's only where the plant turns it on)."""
+        options = {"motor_params": self.motor, "drive": self.drive, "sim": self.sim}
+        options.update(self.realism_options())
+        return options
+
+    def realism_options(self) -> dict:
+        """``current_limit`` and ``thermal`` for SceneConfig.make, where set (else empty)."""
+        return {name: getattr(self, name) for name in ("current_limit", "thermal")
+                if getattr(self, name) is not None}
 
     def sensor_settings(self) -> dict:
         """The SensorModel fields this plant sets: ``SensorModel(**spec.sensor_settings())``."""
@@ -325,12 +343,10 @@ class _Reader:
         description = data.get("description", "")
         if not isinstance(description, str):
             raise self.fail("description", f"expected a string, got {_kind(description)}")
-        motor = self.table("motor", data["motor"])
+        motor = self.table("motor", data["motor"], _MOTOR_AND_THERMAL)
+        thermal = self.thermal(motor.pop("thermal", None))
         drive = self.table("drive", data["drive"])
-        if "current_limit" in drive:
-            raise self.fail("drive.current_limit", "not supported yet: the driver's current "
-                            "limit is modelled by issue 14's realism item; remove the key (the "
-                            "drive then gives whatever current the motor draws)")
+        current_limit = drive.pop("current_limit", None)
         motor_params = self.build("motor", MotorParams, motor)
         drive_params = self.build("drive", DriveParams, drive)
         simulation = self.table("simulation", data.get("simulation", {}))
@@ -349,7 +365,9 @@ class _Reader:
         try:
             return PlantSpec(motor=motor_params, drive=drive_params, sim=sim,
                              sensors=tuple(sensors.items()), objects=objects,
-                             source=self.path, description=description)
+                             source=self.path, description=description,
+                             current_limit=None if current_limit is None
+                             else CurrentLimit(current_limit), thermal=thermal)
         except ValueError as error:  # pragma: no cover - each case is caught above
             raise ValueError(f"plant file {self.path}: {error}") from None
 
@@ -384,7 +402,20 @@ class _Reader:
             return f" (this one in {_or(UNITS[spec.quantity])})"
         return ""
 
+    def thermal(self, table) -> ThermalParams | None:
+        """[motor.thermal] as ThermalParams (None: no table, no heating); the ambient
+        temperature defaults to the reference temperature."""
+        if table is None:
+            return None
+        got = self.table("motor.thermal", table, _THERMAL)
+        got.setdefault("ambient_temperature", got.get("reference_temperature", 25.0))
+        return self.build("motor.thermal", ThermalParams, got)
+
     def value(self, where: str, spec: _Key, raw):
+        if spec.quantity == "table":
+            if not isinstance(raw, dict):
+                raise self.fail(where, f"expected a table [{where}], got {_kind(raw)}")
+            return raw
         if spec.quantity == "str":
             if not isinstance(raw, str):
                 raise self.fail(where, f"expected a string, got {_kind(raw)}")
@@ -425,10 +456,12 @@ class _Reader:
         si = _to_si(number, units[unit])
         if not math.isfinite(si):
             raise self.fail(where, f"{raw!r} is not a finite number")
-        low_ok = si >= 0 if spec.zero else si > 0
+        low_ok = (si > spec.low if spec.low is not None
+                  else si >= 0 if spec.zero else si > 0)
         high_ok = spec.high is None or si <= spec.high * (1 + 1e-12)
         if not (low_ok and high_ok):
-            rule = ">= 0" if spec.zero else "> 0"
+            rule = (f"> {spec.low:g}" if spec.low is not None
+                    else ">= 0" if spec.zero else "> 0")
             if spec.high is not None:
                 rule += f" and at most {_si(spec.high, next(iter(units)))}"
             raise self.fail(where, f"must be {rule}, got {raw!r}")
@@ -484,3 +517,21 @@ def _kind(value) -> str:
     kind = {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
             dict: "a table", list: "an array"}.get(type(value), type(value).__name__)
     return f"{value!r} ({kind})"
+
+
+# --- issue 14's drive realism: [drive] current_limit and [motor.thermal] --------------------
+UNITS.update({
+    "thermal_resistance": {"K/W": _EXACT(1)},
+    "thermal_capacitance": {"J/K": _EXACT(1), "kJ/K": _EXACT(1000)},
+    "temperature_coefficient": {"1/K": _EXACT(1), "%/K": _EXACT("0.01"), "ppm/K": _EXACT("1e-6")},
+    "temperature": {"degC": _EXACT(1)},  # °C, as MuJoCo's dcmotor takes it ("°C" reads as degC)
+})
+_THERMAL = {
+    "thermal_resistance": _Key("thermal_resistance"),  # R_th, winding to ambient
+    "thermal_capacitance": _Key("thermal_capacitance"),  # C_th, the winding
+    "temperature_coefficient": _Key("temperature_coefficient", required=False,
+                                    zero=True),  # α; left out: copper's
+    "reference_temperature": _Key("temperature", required=False, low=-273.15),  # T0 of R
+    "ambient_temperature": _Key("temperature", required=False, low=-273.15),  # left out: T0
+}
+_MOTOR_AND_THERMAL = {**_MOTOR, "thermal": _Key("table", required=False)}

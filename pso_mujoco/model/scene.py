@@ -42,10 +42,12 @@ from pso_mujoco.model.params import (
     OBJECTS,
     SPRING_PAD_MASS,
     TABLE_I,
+    CurrentLimit,
     DriveParams,
     MotorParams,
     ObjectParams,
     SimParams,
+    ThermalParams,
     _unknown_name_message,
     object_params,
     spring_joint,
@@ -57,6 +59,7 @@ __all__ = [
     "OBJECT",
     "SceneConfig",
     "build_spec",
+    "current_address",
     "jaw_contact_travel",
     "load_model",
     "load_user_object",
@@ -88,6 +91,9 @@ class SceneConfig:
     # Doubles of mjData.userdata (<size nuserdata>): room for an in-step C controller's
     # state (pso_mujoco.evaluate.native_control). MuJoCo's physics never reads it.
     userdata: int = 0
+    # Issue 14's drive realism, off (None) by default: the model is then unchanged.
+    current_limit: CurrentLimit | None = None  # the driver's |i| <= I_max
+    thermal: ThermalParams | None = None  # motor heating: R(T) and the winding's temperature
 
     def __post_init__(self) -> None:
         if not (isinstance(self.userdata, int) and self.userdata >= 0):
@@ -98,15 +104,44 @@ class SceneConfig:
             raise TypeError(
                 f"object must be an ObjectParams, got {type(self.object).__name__}"
             )
+        _check_realism(self)
 
     @classmethod
     def make(cls, *, object: str | ObjectParams = "nominal", motor: str = "callback",
              motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
-             sim: SimParams = DEFAULT_SIM, userdata: int = 0) -> SceneConfig:
-        """A config from an object name, a user object's MJCF path (or ObjectParams)."""
+             sim: SimParams = DEFAULT_SIM, userdata: int = 0,
+             current_limit: CurrentLimit | float | None = None,
+             thermal: ThermalParams | None = None) -> SceneConfig:
+        """A config from an object name, a user object's MJCF path (or ObjectParams).
+        ``current_limit``: a CurrentLimit or its I_max in A."""
         obj = resolve_object(object)
+        if isinstance(current_limit, (int, float)) and not isinstance(current_limit, bool):
+            current_limit = CurrentLimit(float(current_limit))
         return cls(object=obj, motor=motor, motor_params=motor_params, drive=drive, sim=sim,
-                   userdata=userdata)
+                   userdata=userdata, current_limit=current_limit, thermal=thermal)
+
+
+def _check_realism(config: SceneConfig) -> None:
+    """The drive-realism options' types, and the one combination that is refused."""
+    for name, kind in (("current_limit", CurrentLimit), ("thermal", ThermalParams)):
+        value = getattr(config, name)
+        if value is not None and not isinstance(value, kind):
+            raise TypeError(f"{name} must be a {kind.__name__} or None, got "
+                            f"{type(value).__name__}")
+    if config.motor == "native" and config.current_limit and config.thermal:
+        raise ValueError("motor='native': current_limit with thermal is refused: the dcmotor's "
+                         "saturation clamps the torque, not the current, so its thermal model "
+                         "would heat the winding with the unlimited current; use "
+                         "motor='callback' (which clamps the current itself)")
+
+
+def current_address(model: mujoco.MjModel, actuator: int) -> int:
+    """The act address of a motor actuator's current: its last activation.
+
+    MuJoCo's force reads an actuator's last activation; with motor heating the motor has
+    two (the temperature rise first, on both backends), else one.
+    """
+    return int(model.actuator_actadr[actuator] + model.actuator_actnum[actuator] - 1)
 
 
 def model_path(name: str) -> str:
@@ -227,10 +262,19 @@ def _set_motor(actuator: mujoco.MjsActuator, config: SceneConfig) -> None:
     actuator.damping[0] = motor.viscous_friction  # N·m·s/rad, reflected ×gear²
     actuator.ctrlrange = [-drive.supply_voltage, drive.supply_voltage]  # V
     if config.motor == "native":
+        realism = {}  # issue 14's drive realism: nothing unless asked (the default model)
+        if config.current_limit is not None:  # a torque clamp: forcerange ±K·I_max
+            realism["saturation"] = [0.0, config.current_limit.current, 0.0]
+        if config.thermal is not None:
+            heat = config.thermal  # (R_th, C_th, timeconst: from these two, α, T0, T_amb)
+            realism["thermal"] = [heat.thermal_resistance, heat.thermal_capacitance, 0.0,
+                                  heat.temperature_coefficient, heat.reference_temperature,
+                                  heat.ambient_temperature]
         actuator.set_to_dcmotor(
             motorconst=[motor.torque_constant, motor.back_emf_constant],
             resistance=motor.resistance,
             inductance=[motor.inductance, 0.0],
+            **realism,
         )
         return
     # Callback backend: force = Km·act, act = current; dynprm carries (R, L, Kb) to the
@@ -240,6 +284,30 @@ def _set_motor(actuator: mujoco.MjsActuator, config: SceneConfig) -> None:
     actuator.gainprm[0] = motor.torque_constant
     actuator.dynprm[:3] = [motor.resistance, motor.inductance, motor.back_emf_constant]
     actuator.dynprm[native.SLOT_TAG] = native.MOTOR_TAG
+    _set_callback_realism(actuator, config)
+
+
+def _set_callback_realism(actuator: mujoco.MjsActuator, config: SceneConfig) -> None:
+    """Issue 14's drive realism on the callback motor; nothing at all when both are off.
+
+    Heating: a second activation (the temperature rise, first; the current stays last, where
+    MuJoCo's force reads it) and its parameters in biasprm (native.BIAS_THERMAL; MuJoCo reads
+    no biasprm with biastype "none"). The current limit: MuJoCo's activation clamp, actrange
+    ±I_max; with heating the callback keeps it (biasprm[native.BIAS_CURRENT_LIMIT]), as
+    actrange would clamp the temperature too.
+    """
+    limit, heat = config.current_limit, config.thermal
+    if heat is not None:
+        actuator.actdim = 2
+        start = native.BIAS_THERMAL
+        actuator.biasprm[start:start + 5] = [
+            heat.thermal_resistance, heat.thermal_capacitance, heat.temperature_coefficient,
+            heat.reference_temperature, heat.ambient_temperature]
+        if limit is not None:
+            actuator.biasprm[native.BIAS_CURRENT_LIMIT] = limit.current
+    elif limit is not None:
+        actuator.actlimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        actuator.actrange = [-limit.current, limit.current]  # A
 
 
 def _set_spring(joint: mujoco.MjsJoint, obj: ObjectParams) -> None:

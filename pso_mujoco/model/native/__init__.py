@@ -31,6 +31,13 @@ dispatcher installed on top of it (a second plant on the Python path) chains int
 C callback reads R, L, Kb from ``dynprm`` at every call (the reference reads them on
 entry) and the speed at ``actuator_outadr`` (the reference at the actuator's id: the same
 for one-output transmissions, as the motor's joint transmission is).
+
+**Motor heating and the current limit** (issue 14, item 2; off by default): with heating the
+motor has two activations, the temperature rise and the current, and the C callback writes
+both ``act_dot`` (MuJoCo ignores the return value then), with the thermal parameters and,
+with heating, the current limit read from ``biasprm`` at :data:`BIAS_THERMAL` and
+:data:`BIAS_CURRENT_LIMIT`; the equations are the reference's (:mod:`pso_mujoco.model.motor`),
+bit for bit, its ``exp`` and ``nextafter`` the C library's, as Python's ``math`` calls.
 """
 
 from __future__ import annotations
@@ -47,6 +54,8 @@ import mujoco
 from pso_mujoco.model.native import build as _build
 
 __all__ = [
+    "BIAS_CURRENT_LIMIT",
+    "BIAS_THERMAL",
     "MOTOR_TAG",
     "SLOT_DECAY",
     "SLOT_MODE",
@@ -65,12 +74,18 @@ __all__ = [
 MOTOR_TAG = float(int.from_bytes(b"PSOm", "big"))
 #: dynprm slots: (R, L, Kb) are 0..2; the owner marks follow.
 SLOT_TAG, SLOT_MODE, SLOT_STEP, SLOT_DECAY = 3, 4, 5, 6
+#: biasprm slots of the callback motor (MuJoCo reads no biasprm with biastype "none"), written
+#: by scene.py only where the feature is on: motor heating's (R_th, C_th, α, T0, T_amb) from
+#: BIAS_THERMAL on (the actuator then has two activations, the temperature rise and the
+#: current), and the current limit the callback itself keeps when heating is on.
+BIAS_THERMAL, BIAS_CURRENT_LIMIT = 0, 5
 _MODES = {"euler": 1.0, "exact": 2.0}
 _MARKS = slice(SLOT_MODE, SLOT_DECAY + 1)
 
 SOURCE = Path(__file__).with_name("motor.c")
 DEFINES = {"PSO_MOTOR_TAG": MOTOR_TAG, "PSO_SLOT_TAG": SLOT_TAG, "PSO_SLOT_MODE": SLOT_MODE,
-           "PSO_SLOT_STEP": SLOT_STEP, "PSO_SLOT_DECAY": SLOT_DECAY}
+           "PSO_SLOT_STEP": SLOT_STEP, "PSO_SLOT_DECAY": SLOT_DECAY,
+           "PSO_BIAS_THERMAL": BIAS_THERMAL, "PSO_BIAS_CURRENT_LIMIT": BIAS_CURRENT_LIMIT}
 
 #: mjfAct: mjtNum (*)(const mjModel*, const mjData*, int).
 ActDynPointer = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int)
