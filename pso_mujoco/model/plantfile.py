@@ -61,6 +61,7 @@ __all__ = [
     "automatic_timestep",
     "load_plant",
     "motor_value",
+    "parse_plant",
     "timestep_problem",
 ]
 
@@ -309,14 +310,24 @@ def load_plant(path: str | os.PathLike) -> PlantSpec:
     name = os.fspath(path)
     try:
         with open(name, "rb") as handle:
-            data = tomllib.load(handle)
+            raw = handle.read()
     except OSError as error:
         raise ValueError(f"plant file {name}: cannot read it: {error.strerror or error}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ValueError(f"plant file {name}: not valid TOML: {_line(error)}") from None
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ValueError(f"plant file {name}: not valid TOML: not UTF-8 text") from None
-    return _Reader(name).spec(data)
+    return parse_plant(text, source=name)
+
+
+def parse_plant(text: str, *, source: str) -> PlantSpec:
+    """A plant file's text, validated as :func:`load_plant` does; ``source`` names it in
+    errors and in ``PlantSpec.source`` (a study carries the text, not the path)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"plant file {source}: not valid TOML: {_line(error)}") from None
+    return _Reader(source).spec(data)
 
 
 def motor_value(key: str, text: str, *, where: str = "value") -> float:

@@ -1,0 +1,314 @@
+"""What each hardware-realism feature does to the paper's controller: a study on the runner.
+
+Every *variant* is a plant file (:mod:`pso_mujoco.model.plantfile`; the ones of
+``docs/realism.md`` are in ``examples/realism/``) or the paper's plant, gripping one or
+more objects. A run (:class:`RealismRun`) tunes the hybrid controller online by PSO on
+that plant and object, from its seed, then measures one recorded cycle with the best
+parameters: the tuned ISE, the settle time (:func:`~pso_mujoco.studies.measure.settle_time`),
+the learning's peak force and trips, and the winding temperature at the end where the
+plant heats. Each run's key hashes the plant file's text, so an edited file is new runs.
+
+:class:`RealismStudy` is a :class:`~pso_mujoco.studies.runner.Definition`: local or Ray,
+resumable, like every study; its page is ``docs/realism.md``
+(``python scripts/realism.py``), each variant against the paper's plant on the same
+object and seeds (paired).
+
+Pure: imports no mujoco until a run runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pso_mujoco.studies.runner import StudyError, run_key
+
+__all__ = ["METRICS", "SCHEMA", "VARIANTS", "RealismRun", "RealismStudy", "Variant",
+           "execute", "markdown", "write_page"]
+
+SCHEMA = 1  # the realism run's layout: part of every key
+
+#: A run's measures, with their units.
+METRICS = {
+    "final_ise": "N²·s, hold ISE of the measured cycle with the tuned best",
+    "final_settle_s": "s, settle time of the measured cycle (2 %, from the close command)",
+    "final_peak_N": "N, peak force of the measured cycle",
+    "learning_peak_N": "N, peak load-cell reading over the learning cycles",
+    "trips": "force-limit trips in learning",
+    "failures": "learning cycles that scored 0",
+    "winding_C": "°C, the winding's temperature after the measured cycle (nan: no heating)",
+    "sim_s": "s of simulation",
+}
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A plant (a plant file, or "" for the paper's) and the objects it grips."""
+
+    name: str
+    plant: str  # a plant file's path ("" : the paper's plant, PlantSpec())
+    objects: tuple[str, ...]
+    description: str
+    baseline: tuple[str, ...] = ()  # per object, the paper-plant object it is paired with
+    # (default: the same object; the viscoelastic gel is paired with nominal)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "objects", tuple(self.objects))
+        object.__setattr__(self, "baseline", tuple(self.baseline) or self.objects)
+        if len(self.baseline) != len(self.objects):
+            raise StudyError(f"variant {self.name!r}: {len(self.objects)} objects but "
+                             f"{len(self.baseline)} baseline objects")
+
+    def text(self, root: str = "") -> str:
+        """The plant file's text ("" for the paper's plant): what a run's key hashes.
+        ``root``: the folder a relative ``plant`` is read from (default: the current one)."""
+        if not self.plant:
+            return ""
+        try:
+            return (Path(root) / self.plant).read_text()
+        except OSError as error:
+            raise StudyError(f"variant {self.name!r}: cannot read the plant file "
+                             f"{self.plant!r}: {error.strerror or error}") from None
+
+
+@dataclass(frozen=True)
+class RealismRun:
+    """One variant on one object from one seed (a :class:`~pso_mujoco.studies.runner.Run`).
+    It carries the plant file's text (the key follows the file's content, and a worker on
+    another machine needs no copy of the file)."""
+
+    variant: str
+    plant: str  # the plant file's path as given ("" : the paper's plant): its name
+    plant_text: str  # the file's text ("" : the paper's plant)
+    object: str
+    seed: int
+    iterations: int
+    particles: int
+
+    def as_dict(self) -> dict:
+        return {"study": "realism", "schema": SCHEMA, **dataclasses.asdict(self)}
+
+    @property
+    def key(self) -> str:
+        return run_key(self)
+
+    @property
+    def label(self) -> str:
+        return f"{self.variant} {self.object} seed {self.seed}"
+
+    def columns(self) -> dict:
+        return {"key": self.key, "variant": self.variant, "object": self.object,
+                "seed": self.seed, "iterations": self.iterations, "particles": self.particles,
+                "plant": self.plant}
+
+
+def execute(run: RealismRun) -> dict:
+    """The run function: tune online on the run's plant and object, measure the best."""
+    from pso_mujoco.control.laws import ControllerConfig
+    from pso_mujoco.evaluate.online import InStepEvaluator
+    from pso_mujoco.model.plant import Plant
+    from pso_mujoco.model.plantfile import PlantSpec, parse_plant
+    from pso_mujoco.studies.measure import learn, measured_cycle
+    from pso_mujoco.tune.pso import PSOConfig
+    from pso_mujoco.tune.tuner import TunerConfig
+
+    spec = parse_plant(run.plant_text, source=run.plant) if run.plant else PlantSpec()
+    obj = spec.object(run.object) or run.object
+    rng = np.random.default_rng(run.seed)
+    controller = ControllerConfig.for_plant(spec.motor, spec.drive)
+    pso = PSOConfig(particles=run.particles, iterations=run.iterations, log_space=True)
+    with Plant.make(object=obj, **spec.scene_options()) as plant, \
+            InStepEvaluator(plant=plant, rng=rng, controller=controller) as evaluator:
+        tuner, learning = learn(evaluator, rng=rng, config=TunerConfig(pso=pso),
+                                iterations=run.iterations)
+        if tuner.best is None:
+            final = {"ise": math.inf, "settle": math.inf, "peak": math.nan}
+        else:
+            final = measured_cycle(evaluator, tuner.best, keep_trace=False)
+        winding = plant.winding_temperature if spec.thermal is not None else math.nan
+        sim = evaluator.time
+    return {"metrics": {"final_ise": float(final["ise"]),
+                        "final_settle_s": float(final["settle"]),
+                        "final_peak_N": float(final["peak"]),
+                        "learning_peak_N": float(learning["peak"]),
+                        "trips": int(learning["trips"]), "failures": int(learning["failures"]),
+                        "winding_C": float(winding), "sim_s": float(sim)},
+            "best": learning["best"], "curve": learning["curve"]}
+
+
+#: The variants of docs/realism.md: each a plant file of examples/realism/ (relative to the
+#: repository) with the one feature on, or the paper's plant on another object.
+VARIANTS = (
+    Variant(name="current limit", plant="examples/realism/current_limit.toml",
+            objects=("soft", "nominal"),
+            description="a 5 A driver current limit: the jaw's top speed 19.9 mm/s (of 46.6), "
+                        "the stall force 62.8 N (of 151)"),
+    Variant(name="heating", plant="examples/realism/heating.toml", objects=("soft", "nominal"),
+            description="motor heating, one thermal node (6.6 K/W, 22 J/K, copper's "
+                        "0.393 %/K): the winding's resistance rises with its temperature"),
+    Variant(name="viscoelastic", plant="", objects=("gel",), baseline=("nominal",),
+            description="the gel (standard linear solid: 1000 N/m at first touch, like "
+                        "nominal, relaxing to 500 N/m with τ 0.5 s) on the paper's plant, "
+                        "paired with nominal"),
+)
+
+
+@dataclass(frozen=True)
+class RealismStudy:
+    """The variants, each on its objects, over ``seeds`` (a runner Definition); the
+    paper's plant on every baseline object is added and every variant is paired with it."""
+
+    variants: tuple[Variant, ...] = VARIANTS
+    seeds: tuple[int, ...] = tuple(range(5))
+    iterations: int = 6  # PSO iterations online
+    particles: int = 12  # candidates per iteration
+    name: str = "realism"
+    description: str = ("Each hardware-realism feature against the paper's plant, the "
+                        "hybrid controller tuned online by PSO (docs/realism.md).")
+    docs: str | None = "docs/realism.md"
+    root: str = ""  # where relative plant paths are read from (not part of any key)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "variants", tuple(self.variants))
+        object.__setattr__(self, "seeds", tuple(self.seeds))
+
+    @property
+    def paper(self) -> Variant:
+        """The paper's plant on every object a variant is paired with."""
+        objects = tuple(dict.fromkeys(o for v in self.variants for o in v.baseline))
+        return Variant(name="paper", plant="", objects=objects,
+                       description="the paper's plant (Table I, ideal 50 mm screw, 24 V)")
+
+    def runs(self) -> list[RealismRun]:
+        if not self.variants:
+            raise StudyError(f"empty grid: study {self.name!r} has no variants")
+        if not self.seeds:
+            raise StudyError(f"empty grid: study {self.name!r} has no seeds")
+        for name in ("iterations", "particles"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise StudyError(f"{name} must be an int >= 1, got {value!r}")
+        from pso_mujoco.model.params import OBJECTS, _unknown_name_message
+        from pso_mujoco.model.plantfile import PlantSpec, parse_plant
+
+        runs = []
+        for variant in (self.paper, *self.variants):
+            text = variant.text(self.root)
+            try:  # a bad file is one line before any run starts
+                spec = parse_plant(text, source=variant.plant) if text else PlantSpec()
+            except ValueError as error:
+                raise StudyError(str(error)) from None
+            for obj in variant.objects:
+                if obj not in OBJECTS and spec.object(obj) is None:
+                    raise StudyError(_unknown_name_message(
+                        f"object of variant {variant.name!r}", obj,
+                        (*OBJECTS, *spec.object_names)))
+                for seed in self.seeds:
+                    runs.append(RealismRun(variant=variant.name, plant=variant.plant,
+                                           plant_text=text, object=obj, seed=seed,
+                                           iterations=self.iterations,
+                                           particles=self.particles))
+        return runs
+
+    @property
+    def run_function(self) -> Callable[[RealismRun], dict]:
+        return execute
+
+    def write_outputs(self, result, *, command: str, docs: Path | None) -> dict[str, Path]:
+        if docs is None:
+            return {}
+        return {"page": write_page(self, result.records, path=Path(docs), command=command)}
+
+
+# --- the page ------------------------------------------------------------------------------
+_BIG = 1e300  # ∞ (a force that never settled) stands in as a huge number, then back
+
+
+def _stats(values: list[float]) -> tuple[float, float, float]:
+    """(median, q1, q3), nan samples dropped, ∞ kept as a legitimate sample."""
+    v = np.asarray([x for x in values if not math.isnan(x)], dtype=float)
+    if v.size == 0:
+        return math.nan, math.nan, math.nan
+    q = np.percentile(np.clip(v, -_BIG, _BIG), [50, 25, 75])
+    return tuple(math.inf if x >= _BIG / 2 else float(x) for x in q)
+
+
+def _num(x: float, digits: int = 3) -> str:
+    if math.isnan(x):
+        return "—"
+    return "∞" if math.isinf(x) else f"{x:.{digits}g}"
+
+
+def _cell(values: list[float], digits: int = 3) -> str:
+    median, q1, q3 = _stats(values)
+    if math.isnan(median):
+        return "—"
+    return f"{_num(median, digits)} ({_num(q1, digits)}–{_num(q3, digits)})"
+
+
+def markdown(study: RealismStudy, records: list[dict], *, command: str) -> str:
+    """The realism page: per variant and object, medians (IQR) over seeds, and the paired
+    ratio of the tuned ISE to the paper's plant on the baseline object."""
+    import datetime
+
+    failed = [r for r in records if r["status"] != "ok"]
+    if failed:
+        raise StudyError(f"{len(failed)} of {len(records)} realism runs failed (first: "
+                         f"{failed[0]['label']}: {failed[0]['error']}); rerun the same "
+                         "command to retry them")
+    by = {}
+    for r in records:
+        c = r["config"]
+        by.setdefault((c["variant"], c["object"]), {})[c["seed"]] = r["metrics"]
+    lines = [
+        "# Hardware realism: what each feature does to the paper's controller", "",
+        f"Generated by `{command}`; do not edit by hand.", "",
+        f"- Date: {datetime.datetime.now(datetime.UTC).isoformat(timespec='seconds')}",
+        f"- Each row: the hybrid controller tuned online by PSO ({study.particles} "
+        f"candidates × {study.iterations} iterations, with the re-runs of the best), then "
+        f"one recorded cycle with the best; median (IQR) over {len(study.seeds)} "
+        f"seed{'s' if len(study.seeds) != 1 else ''}. "
+        "The same seed on the paper's plant is the pair: *ISE / paper* is the median of the "
+        "per-seed ratios.",
+        "- Settle time: from the close command until the force stays within 2 % of the "
+        "10 N command (the testbed's one definition). Peak force: the highest load-cell "
+        "reading over all learning cycles.", "",
+        "| variant | object | tuned ISE (N²·s) | ISE / paper | settle (s) | learning peak "
+        "(N) | trips | winding (°C) |",
+        "|---|---|---|---|---|---|---|---|"]
+    for variant in (study.paper, *study.variants):
+        for obj, base in zip(variant.objects, variant.baseline, strict=True):
+            runs = by.get((variant.name, obj), {})
+            paper = by.get(("paper", base), {})
+            seeds = sorted(runs)
+            m = [runs[s] for s in seeds]
+            ratios = [runs[s]["final_ise"] / paper[s]["final_ise"] for s in seeds
+                      if s in paper]
+            ratio = "1 (the pair)" if variant.name == "paper" else _cell(ratios)
+            shown = obj if obj == base else f"{obj} (paired with {base})"
+            lines.append(
+                f"| {variant.name} | {shown} | {_cell([x['final_ise'] for x in m])} | "
+                f"{ratio} | {_cell([x['final_settle_s'] for x in m])} | "
+                f"{_cell([x['learning_peak_N'] for x in m])} | "
+                f"{sum(x['trips'] for x in m)} | {_cell([x['winding_C'] for x in m])} |")
+    lines += ["", "## The variants", ""]
+    for variant in (study.paper, *study.variants):
+        where = f"`{variant.plant}`" if variant.plant else "no plant file"
+        lines.append(f"- **{variant.name}** ({where}): {variant.description}")
+    return "\n".join(lines) + "\n"
+
+
+def write_page(study: RealismStudy, records: list[dict], *, path: Path, command: str) -> Path:
+    """The page (:func:`markdown`) written atomically at ``path``."""
+    from pso_mujoco.atomic import atomic_output
+
+    text = markdown(study, records, command=command)  # raises before anything is written
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_output(str(path)) as tmp:
+        Path(tmp).write_text(text)
+    return path
