@@ -62,8 +62,9 @@ from pso_mujoco.control.cycle import GripCycle, Phase
 from pso_mujoco.control.types import NOMINAL_OPTIMUM, ImpedanceParams, control_steps
 from pso_mujoco.evaluate.online import InStepControl
 from pso_mujoco.model.params import LOAD_CELL_RATING_N, ObjectParams, _unknown_name_message
-from pso_mujoco.model.plant import NAMES, Plant
+from pso_mujoco.model.plant import Plant
 from pso_mujoco.model.plantfile import PlantSpec, load_plant
+from pso_mujoco.model.scene import set_jaw_travel
 
 __all__ = [
     "ACTIONS",
@@ -254,7 +255,8 @@ class GripTask(base.Task):
     def initialize_episode(self, physics: GripperPhysics) -> None:
         """Jaw at rest at a seeded random travel; the controller restarts from there."""
         low, high = self.config.initial_travel
-        physics.named.data.qpos[NAMES.carriage] = self.random.uniform(low, high)
+        # The carriage's joint, and the nut's with it (a screw with backlash).
+        set_jaw_travel(physics.model.ptr, physics.data.ptr, self.random.uniform(low, high))
         if self._runner is not None:
             physics.after_reset()  # sensors of the new state; actuation off: no control tick
             self._runner.controller.reset(physics.rotor_angle())

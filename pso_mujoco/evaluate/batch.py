@@ -71,6 +71,7 @@ its own (``object="sponge"``), with one object for all simulations.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -93,13 +94,17 @@ from pso_mujoco.control.types import (
 )
 from pso_mujoco.evaluate import native_control
 from pso_mujoco.evaluate.online import guarded_cycle
+from pso_mujoco.model import screw as _screw
+from pso_mujoco.model.native import screw as _native_screw
 from pso_mujoco.model.params import (
     DEFAULT_DRIVE,
     DEFAULT_SIM,
+    IDEAL_SCREW,
     TABLE_I,
     DriveParams,
     MotorParams,
     ObjectParams,
+    ScrewParams,
     SimParams,
     check_swap,
     object_params,
@@ -133,6 +138,21 @@ class _Layout:
         self.angle = int(model.sensor_adr[model.sensor(NAMES.encoder).id])
         self.motor = int(model.actuator(NAMES.motor).id)
         self.gear = float(model.actuator_gear[self.motor, 0])  # rad/m, the screw as compiled
+
+
+def _screw_callbacks(model: mujoco.MjModel, *, batch: bool):
+    """The screw's friction callbacks for stepping ``model`` (none without screw friction,
+    pso_mujoco.model.screw): in C, which mujoco.batch calls on its threads; the sequential
+    paths run the Python reference (bit-identical) where C is not there."""
+    if not _screw.screw_actuators(model):
+        return contextlib.nullcontext()
+    reason = _native_screw.unavailable_reason()
+    if reason is None:
+        return _native_screw.screw_callback(model)
+    if batch:
+        raise RuntimeError(f"batch mode steps the screw's friction in C (mujoco.batch calls no "
+                           f"Python callback), which is not there: {reason}")
+    return _screw.screw_callback(model)
 
 
 def _max_ticks(cycle: GripCycle, config: ControllerConfig) -> int:
@@ -223,7 +243,8 @@ def start_state(model: mujoco.MjModel, *, cycle: GripCycle = GripCycle(),
     config = controller or _default_controller(TABLE_I, DEFAULT_DRIVE)
     layout = _Layout(model, config)
     data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
+    with _screw_callbacks(model, batch=False):
+        mujoco.mj_forward(model, data)
     control = HybridForceController(config=config, gear=layout.gear, law=law, n=1)
     runner = GripCycleRunner(cycle=cycle, controller=control)
     control.reset(data.sensordata[layout.angle])
@@ -232,8 +253,9 @@ def start_state(model: mujoco.MjModel, *, cycle: GripCycle = GripCycle(),
     runner.start()
     until = ((lambda: bool(runner.done[0])) if warm_up is not None
              else (lambda: runner.phase[0] != _OPENING))
-    _sequential_cycle(model, data, runner, layout, max_ticks=_max_ticks(cycle, config),
-                      until=until)
+    with _screw_callbacks(model, batch=False):
+        _sequential_cycle(model, data, runner, layout, max_ticks=_max_ticks(cycle, config),
+                          until=until)
     if warm_up is not None and (control.tripped[0] or not runner.metrics().reached_band[0]):
         raise ValueError(
             f"warm_up {warm_up!r} does not give a held grip (its cycle tripped or never "
@@ -254,7 +276,8 @@ def run_sequential(params: Params, *, start: StartState,
                    sensors: SensorModel = SensorModel(), rng: np.random.Generator | None = None,
                    motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
                    sim: SimParams = DEFAULT_SIM,
-                   trace: list[tuple[float, float, float]] | None = None) -> CycleResult:
+                   trace: list[tuple[float, float, float]] | None = None,
+                   screw: ScrewParams = IDEAL_SCREW) -> CycleResult:
     """One grip cycle on its own plant: the reference :class:`BatchEvaluator` must equal.
 
     Plain and separate from the batch path on purpose: a freshly compiled
@@ -265,12 +288,13 @@ def run_sequential(params: Params, *, start: StartState,
     """
     model = load_model(SceneConfig.make(object=object, motor="native",
                                         motor_params=motor_params, drive=drive, sim=sim,
-                                        userdata=start.userdata))
+                                        userdata=start.userdata, screw=screw))
     config = controller or _default_controller(motor_params, drive)
     layout = _Layout(model, config)
     data = mujoco.MjData(model)
     mujoco.mj_setState(model, data, np.asarray(start.physics, dtype=float), STATE)
-    mujoco.mj_forward(model, data)
+    with _screw_callbacks(model, batch=False):
+        mujoco.mj_forward(model, data)
     control = HybridForceController(config=config, gear=layout.gear, law=law, n=1)
     runner = GripCycleRunner(cycle=cycle, controller=control)
     noise = None if sensors.is_ideal else Sensors(model=sensors, period=config.control_period,
@@ -279,9 +303,10 @@ def run_sequential(params: Params, *, start: StartState,
     control.set_params(params.as_tuple())
     runner.start()
     warnings_before = _warning_counts(_warning_array(data))
-    finished, ticks = _sequential_cycle(
-        model, data, runner, layout, max_ticks=_max_ticks(cycle, config),
-        until=lambda: bool(runner.done[0]), noise=noise, trace=trace)
+    with _screw_callbacks(model, batch=False):
+        finished, ticks = _sequential_cycle(
+            model, data, runner, layout, max_ticks=_max_ticks(cycle, config),
+            until=lambda: bool(runner.done[0]), noise=noise, trace=trace)
     state = np.empty(mujoco.mj_stateSize(model, STATE))
     mujoco.mj_getState(model, data, state, STATE)
     metrics = runner.metrics()
@@ -383,7 +408,10 @@ class BatchEvaluator:
     same results bit for bit; :attr:`control_code` says which runs. ``plant``: a
     :class:`~pso_mujoco.model.plantfile.PlantSpec` (a plant file's motor, drive and
     step) in place of ``motor_params``, ``drive`` and ``sim``; the default controller's
-    servo gains follow the motor either way.
+    servo gains follow the motor either way. ``screw``: the lead screw's friction and
+    backlash (:class:`~pso_mujoco.model.params.ScrewParams`, or the plant's); its friction
+    runs as C callbacks inside the batch's steps (pso_mujoco.model.native.screw), so batch
+    mode needs them built.
     """
 
     def __init__(self, *, object: str | ObjectParams = "nominal", threads: int = 1,
@@ -393,11 +421,12 @@ class BatchEvaluator:
                  guard: bool = True,
                  motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
                  sim: SimParams = DEFAULT_SIM, plant: PlantSpec | None = None,
-                 control_code: str = "auto") -> None:
-        if plant is not None:  # a plant file's motor, drive and step (PlantSpec)
-            if (motor_params, drive, sim) != (TABLE_I, DEFAULT_DRIVE, DEFAULT_SIM):
-                raise ValueError("give plant= or motor_params/drive/sim, not both")
-            motor_params, drive, sim = plant.motor, plant.drive, plant.sim
+                 control_code: str = "auto", screw: ScrewParams = IDEAL_SCREW) -> None:
+        if plant is not None:  # a plant file's motor, drive, step and screw (PlantSpec)
+            if (motor_params, drive, sim, screw) != (TABLE_I, DEFAULT_DRIVE, DEFAULT_SIM,
+                                                     IDEAL_SCREW):
+                raise ValueError("give plant= or motor_params/drive/sim/screw, not both")
+            motor_params, drive, sim, screw = plant.motor, plant.drive, plant.sim, plant.screw
             if isinstance(object, str) and plant.object(object):  # the plant's own object
                 object = plant.object(object)
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
@@ -413,7 +442,7 @@ class BatchEvaluator:
             control_code, law=law, sensors=sensors)
         self.scene = SceneConfig.make(  # userdata: room for the C controller's state
             object=object, motor="native", motor_params=motor_params, drive=drive, sim=sim,
-            userdata=CONTROLLER_USERDATA if self.control_code == "c" else 0)
+            userdata=CONTROLLER_USERDATA if self.control_code == "c" else 0, screw=screw)
         self.threads = threads
         self.sensors = sensors
         self.rng = rng
@@ -573,9 +602,10 @@ class BatchEvaluator:
                        rng=self.rng)
 
     def _run(self, lanes: _Lanes, params: list[Params]) -> list[CycleResult]:
-        if lanes.native:  # the controller in C, inside the steps
-            return native_control.run_swarm(self, lanes, params)
-        return self._run_numpy(lanes, params, trace=self._trace)
+        with _screw_callbacks(self.model, batch=True):  # the screw's friction, if any, in C
+            if lanes.native:  # the controller in C, inside the steps
+                return native_control.run_swarm(self, lanes, params)
+            return self._run_numpy(lanes, params, trace=self._trace)
 
     def _run_numpy(self, lanes: _Lanes, params: list[Params], *,
                    trace: Trace | None) -> list[CycleResult]:

@@ -1,6 +1,7 @@
 """Process-global MuJoCo callbacks, shared safely between owners.
 
-MuJoCo has one ``mjcb_act_dyn`` and one ``mjcb_control`` per process. This
+MuJoCo has one ``mjcb_act_dyn`` and one ``mjcb_control`` per process (and one
+``mjcb_act_bias`` and ``mjcb_sensor``, which the lead screw's friction uses). This
 module installs a single dispatcher per callback that routes each call to the
 owner registered for it, and hands every call it does not own to whatever
 callback was installed before (or answers 0 / does nothing). Owners register in
@@ -23,10 +24,12 @@ from collections.abc import Callable, Iterator
 
 import mujoco
 
-__all__ = ["CallbackScope", "act_dyn_owner", "control_owner", "suspended"]
+__all__ = ["CallbackScope", "act_bias_owner", "act_dyn_owner", "control_owner", "sensor_owner",
+           "suspended"]
 
 ActDynHandler = Callable[[mujoco.MjModel, mujoco.MjData, int], float]
 ControlHandler = Callable[[mujoco.MjModel, mujoco.MjData], None]
+SensorHandler = Callable[[mujoco.MjModel, mujoco.MjData, int], None]
 
 
 class _Slot:
@@ -89,8 +92,25 @@ def _control_dispatcher(slot: _Slot) -> ControlHandler:
     return dispatch
 
 
+def _sensor_dispatcher(slot: _Slot) -> SensorHandler:
+    owners = slot.owners
+
+    def dispatch(m: mujoco.MjModel, d: mujoco.MjData, stage: int) -> None:
+        handler = owners.get(m._address)
+        if handler is not None:
+            handler(m, d, stage)
+        elif slot.previous is not None:
+            slot.previous(m, d, stage)
+
+    return dispatch
+
+
 _ACT_DYN = _Slot(mujoco.get_mjcb_act_dyn, mujoco.set_mjcb_act_dyn, _act_dyn_dispatcher)
 _CONTROL = _Slot(mujoco.get_mjcb_control, mujoco.set_mjcb_control, _control_dispatcher)
+# The lead screw's friction (pso_mujoco.model.screw): an act_bias per actuator, as act_dyn,
+# and the load sensor per model.
+_ACT_BIAS = _Slot(mujoco.get_mjcb_act_bias, mujoco.set_mjcb_act_bias, _act_dyn_dispatcher)
+_SENSOR = _Slot(mujoco.get_mjcb_sensor, mujoco.set_mjcb_sensor, _sensor_dispatcher)
 
 
 def act_dyn_owner(
@@ -98,6 +118,20 @@ def act_dyn_owner(
 ) -> contextlib.AbstractContextManager[None]:
     """Route ``mjcb_act_dyn`` calls for ``actuator`` of ``model`` to ``handler``."""
     return _ACT_DYN.owner((model._address, int(actuator)), handler)
+
+
+def act_bias_owner(
+    model: mujoco.MjModel, actuator: int, handler: ActDynHandler
+) -> contextlib.AbstractContextManager[None]:
+    """Route ``mjcb_act_bias`` calls for ``actuator`` of ``model`` to ``handler``."""
+    return _ACT_BIAS.owner((model._address, int(actuator)), handler)
+
+
+def sensor_owner(
+    model: mujoco.MjModel, handler: SensorHandler
+) -> contextlib.AbstractContextManager[None]:
+    """Route ``mjcb_sensor`` calls for ``model`` (every stage) to ``handler``."""
+    return _SENSOR.owner(model._address, handler)
 
 
 def control_owner(
@@ -109,15 +143,17 @@ def control_owner(
 
 @contextlib.contextmanager
 def suspended() -> Iterator[None]:
-    """Lift the act_dyn and control callbacks for a compile, and restore them after."""
-    saved = (mujoco.get_mjcb_act_dyn(), mujoco.get_mjcb_control())
-    mujoco.set_mjcb_act_dyn(None)
-    mujoco.set_mjcb_control(None)
+    """Lift the act_dyn, control, act_bias and sensor callbacks for a compile, and restore
+    them after."""
+    slots = (_ACT_DYN, _CONTROL, _ACT_BIAS, _SENSOR)
+    saved = [slot._get() for slot in slots]
+    for slot in slots:
+        slot._set(None)
     try:
         yield
     finally:
-        mujoco.set_mjcb_act_dyn(saved[0])
-        mujoco.set_mjcb_control(saved[1])
+        for slot, callback in zip(slots, saved, strict=True):
+            slot._set(callback)
 
 
 class CallbackScope:

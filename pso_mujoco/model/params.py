@@ -36,6 +36,14 @@ __all__ = [
     "MOTOR_CODES",
     "object_params",
     "spring_joint",
+    # the lead screw (issue 14, item 2)
+    "BACKLASH_SOLIMP",
+    "BACKLASH_SOLREF",
+    "IDEAL_SCREW",
+    "MAX_BACKLASH",
+    "NUT_MASS",
+    "ScrewParams",
+    "thread_efficiencies",
 ]
 
 #: The motor's two backends: the electrical dynamics in ``mjcb_act_dyn`` (``dyntype="user"``)
@@ -315,3 +323,145 @@ def object_params(name: str) -> ObjectParams:
         return OBJECTS[name]
     except KeyError:
         raise ValueError(_unknown_name_message("object", name, OBJECTS)) from None
+
+
+# --- the lead screw's friction and backlash (issue 14, item 2; off by default) ----------------
+#: m: the widest backlash a plant may give. A dead zone wider than the 5 mm gap a grip cycle
+#: opens to before the spring objects (OPEN_POSITION) is no longer a screw's play.
+MAX_BACKLASH = 0.005
+
+#: kg: the nut's share of the 0.1 kg moving mass (gripper.xml: "carriage block and nut"),
+#: used only with backlash, where the nut and the carriage move apart. A brass nut of
+#: 22 mm x 24 mm on the 12 mm screw, relieved around its flange, is about 30 g; the carriage
+#: keeps the other 70 g, so the moving mass, and every closed form without backlash, is the
+#: same.
+NUT_MASS = 0.030
+
+#: The backlash coupling's solver parameters (the nut-carriage tendon limit): solref 2 ms
+#: (4 steps of 0.5 ms, like the carriage's end stop in gripper.xml) with solimp 0.999 gives
+#: a static stiffness of 1.3e7 N/m on the paper's plant (measured: 11 um at 150 N, against
+#: the 0.2 mm of a typical dead zone; 0.99 would give 1.4e6 N/m, 0.1 mm at 150 N).
+BACKLASH_SOLREF = (0.002, 1.0)
+BACKLASH_SOLIMP = (0.999, 0.999, 0.001, 0.5, 2.0)
+
+
+def thread_efficiencies(lead: float, mean_diameter: float, friction_coefficient: float,
+                        thread_angle: float = 0.0) -> tuple[float, float]:
+    """(forward, back-drive) efficiency of a sliding power screw, the textbook closed forms.
+
+    Lead angle λ: tan λ = lead / (π d_m). Friction angle φ = atan μ', where a thread of
+    included angle 2α (0 square, 29° Acme, 30° metric trapezoidal; radians here) presses
+    its flanks harder: μ' = μ / cos α_n, tan α_n = tan α cos λ. Then
+
+        η_f = tan λ / tan(λ + φ)      (the motor drives the load)
+        η_b = tan(λ − φ) / tan λ      (the load drives the motor; <= 0: self-locking)
+
+    (Shigley's Mechanical Engineering Design, "Power screws".) ValueError if λ + φ >= 90°:
+    such a screw cannot be driven at all.
+    """
+    _require_positive("lead", lead, "m")
+    _require_positive("mean_diameter", mean_diameter, "m")
+    if not (math.isfinite(friction_coefficient) and friction_coefficient >= 0):
+        raise ValueError(f"friction_coefficient must be finite and >= 0, got "
+                         f"{friction_coefficient!r}")
+    if not (math.isfinite(thread_angle) and 0 <= thread_angle < math.pi):
+        raise ValueError(f"thread_angle must be in [0, pi) rad (the included angle), got "
+                         f"{thread_angle!r}")
+    lead_angle = math.atan(lead / (math.pi * mean_diameter))
+    flank = math.atan(math.tan(thread_angle / 2) * math.cos(lead_angle))
+    friction_angle = math.atan(friction_coefficient / math.cos(flank))
+    if lead_angle + friction_angle >= math.pi / 2:
+        raise ValueError(
+            f"a lead angle of {math.degrees(lead_angle):.3g} deg and a friction angle of "
+            f"{math.degrees(friction_angle):.3g} deg add up to 90 deg or more: the screw "
+            "cannot be driven")
+    return (math.tan(lead_angle) / math.tan(lead_angle + friction_angle),
+            math.tan(lead_angle - friction_angle) / math.tan(lead_angle))
+
+
+@dataclass(frozen=True)
+class ScrewParams:
+    """The lead screw's friction and backlash; the default is today's ideal screw.
+
+    Forces are referred to the carriage (N at the nut). Coulomb friction F_c is the drag a
+    drive must overcome to move the unloaded nut (breakaway); viscous friction b_s adds
+    b_s·v. The efficiencies make the thread's friction grow with its axial load W: the
+    motor advances a load with N·T = W/η_f, a load back-drives the motor only if W·η_b
+    beats the drive's holding force, and η_b <= 0 is a self-locking screw: with the drive
+    cut it holds any load. A datasheet gives η_f (often with "self-locking" or a back-drive
+    efficiency), or the thread (lead, mean diameter, the nut's friction coefficient):
+    :meth:`from_thread`. Backlash δ is a dead zone between nut and carriage: the carriage
+    moves ±δ/2 about the nut and the nut transmits no force across it. README, "Lead-screw
+    friction and backlash".
+    """
+
+    coulomb_friction: float = 0.0  # F_c, N at the nut (0: none)
+    viscous_friction: float = 0.0  # b_s, N·s/m at the nut (0: none)
+    forward_efficiency: float = 1.0  # η_f, in (0, 1] (1: no thread friction)
+    back_efficiency: float = 1.0  # η_b, at most 1; <= 0: self-locking (1: no friction)
+    backlash: float = 0.0  # δ, m: the dead zone's width (0: none)
+
+    def __post_init__(self) -> None:
+        for name, unit in (("coulomb_friction", "N"), ("viscous_friction", "N·s/m"),
+                           ("backlash", "m")):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"ScrewParams.{name} must be finite and >= 0 ({unit}), "
+                                 f"got {value!r}")
+        if self.backlash > MAX_BACKLASH:
+            raise ValueError(f"ScrewParams.backlash must be at most {MAX_BACKLASH} m, got "
+                             f"{self.backlash!r}")
+        forward, back = self.forward_efficiency, self.back_efficiency
+        if not (isinstance(forward, (int, float)) and math.isfinite(forward)
+                and 0 < forward <= 1):
+            raise ValueError(f"ScrewParams.forward_efficiency must be in (0, 1], got "
+                             f"{forward!r}")
+        if not (isinstance(back, (int, float)) and math.isfinite(back) and back <= 1):
+            raise ValueError(f"ScrewParams.back_efficiency must be finite and at most 1 "
+                             f"(<= 0: self-locking), got {back!r}")
+
+    @classmethod
+    def from_thread(cls, *, lead: float, mean_diameter: float, friction_coefficient: float,
+                    thread_angle: float = 0.0, **others) -> ScrewParams:
+        """A screw whose efficiencies follow from its thread (:func:`thread_efficiencies`);
+        ``others``: the other fields."""
+        forward, back = thread_efficiencies(lead, mean_diameter, friction_coefficient,
+                                            thread_angle)
+        return cls(forward_efficiency=forward, back_efficiency=back, **others)
+
+    @property
+    def friction_factors(self) -> tuple[float, float]:
+        """(c_f, c_b) = (1/η_f − 1, 1 − η_b): the thread's friction per newton of axial load
+        when the motor drives it and when the load back-drives it."""
+        return 1.0 / self.forward_efficiency - 1.0, 1.0 - self.back_efficiency
+
+    @property
+    def self_locking(self) -> bool:
+        """True if a load cannot back-drive the screw (η_b <= 0)."""
+        return self.back_efficiency <= 0
+
+    @property
+    def thread_friction(self) -> bool:
+        """Whether the screw has dry friction (Coulomb or load-dependent): the part the scene
+        builds as a callback (pso_mujoco.model.screw)."""
+        return (self.coulomb_friction > 0 or self.forward_efficiency < 1
+                or self.back_efficiency < 1)
+
+    def stall_force(self, motor: MotorParams, drive: DriveParams,
+                    voltage: float | None = None) -> float:
+        """N: the force the jaw holds against a rigid object at ``voltage`` (default the
+        supply), η_f·(N·Km·V/R − F_c): the load the drive advances against at zero speed."""
+        volts = drive.supply_voltage if voltage is None else voltage
+        return self.forward_efficiency * (
+            drive.gear * motor.stall_torque(volts) - self.coulomb_friction)
+
+    def damping(self, motor: MotorParams, drive: DriveParams) -> float:
+        """N·s/m at the jaw with the motor's terminals shorted (V = 0 through the driver):
+        N²·(B + Km·Kb/R) + b_s."""
+        return drive.gear ** 2 * (motor.viscous_friction + motor.torque_constant
+                                  * motor.back_emf_constant / motor.resistance) \
+            + self.viscous_friction
+
+
+#: Today's ideal screw: no friction of its own, no backlash (the default of every scene).
+IDEAL_SCREW = ScrewParams()

@@ -12,6 +12,13 @@ the Python path when a Python ``mjcb_act_dyn`` is installed already, which C can
 to. ``"c"`` insists (an error where C cannot run), ``"python"`` forces the reference.
 ``plant.motor_code`` says which one runs (``None`` for the native ``<dcmotor>``), and
 ``plant.motor_code_reason`` why ``auto`` fell back (``None`` if it did not).
+
+**The screw's friction** (a :class:`~pso_mujoco.model.params.ScrewParams` with thread
+friction, ``SceneConfig.screw``) is two more callbacks, ``mjcb_act_bias`` and
+``mjcb_sensor`` (:mod:`pso_mujoco.model.screw`, C twin :mod:`pso_mujoco.model.native.screw`),
+with either motor backend. ``motor_code`` chooses its code the same way;
+``plant.screw_code`` and ``plant.screw_code_reason`` say which runs (``None``: the screw
+needs no callback).
 """
 
 from __future__ import annotations
@@ -28,6 +35,8 @@ import numpy as np
 
 from pso_mujoco.model import callbacks, native
 from pso_mujoco.model import motor as motor_module
+from pso_mujoco.model import screw as screw_module
+from pso_mujoco.model.native import screw as native_screw
 from pso_mujoco.model.params import (
     MOTOR_CODES,
     ObjectParams,
@@ -61,6 +70,11 @@ class PlantNames:
     load_cell: str = GRIPPER + "load_cell"
     encoder: str = GRIPPER + "encoder"
     object_spring: str = OBJECT + "spring"
+    # With a non-ideal screw (SceneConfig.screw): the nut's joint (backlash only; else the
+    # carriage is the nut), the backlash coupling's force, and the thread's load.
+    nut: str = GRIPPER + "nut"
+    backlash_force: str = GRIPPER + "backlash_force"
+    screw_load: str = GRIPPER + "screw_load"
 
 
 NAMES = PlantNames()
@@ -90,6 +104,10 @@ class Plant(callbacks.CallbackScope):
         self.motor_code_requested = motor_code
         self._built_code = self._choose_motor_code()
         self.motor_code, self.motor_code_reason = self._built_code
+        self._built_screw_code = self._choose_code(config.screw.thread_friction,
+                                                   native_screw.unavailable_reason,
+                                                   native_screw.NativeUnavailable)
+        self.screw_code, self.screw_code_reason = self._built_screw_code
         self.model = load_model(config)
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -119,15 +137,20 @@ class Plant(callbacks.CallbackScope):
     def _choose_motor_code(self) -> tuple[str | None, str | None]:
         """(code, why auto fell back) as far as the build decides; entering may still fall
         back, if a Python act_dyn callback is installed then."""
-        if self.config.motor != "callback":
+        return self._choose_code(self.config.motor == "callback", native.unavailable_reason,
+                                 native.NativeUnavailable)
+
+    def _choose_code(self, needed: bool, unavailable_reason, error: type
+                     ) -> tuple[str | None, str | None]:
+        if not needed:
             return None, None
         if self.motor_code_requested == "python":
             return "python", None
-        reason = native.unavailable_reason()  # builds the library on first use
+        reason = unavailable_reason()  # builds the library on first use
         if reason is None:
             return "c", None
         if self.motor_code_requested == "c":
-            raise native.NativeUnavailable(reason)
+            raise error(reason)
         return "python", reason
 
     # --- lifetime -----------------------------------------------------------------------
@@ -135,8 +158,14 @@ class Plant(callbacks.CallbackScope):
         if self.active:
             raise RuntimeError("this Plant is already entered")
         stack = contextlib.ExitStack()
-        if self.config.motor == "callback":
-            self._enter_motor(stack)
+        try:
+            if self.config.motor == "callback":
+                self._enter_motor(stack)
+            if self.screw_code is not None:
+                self._enter_screw(stack)
+        except BaseException:
+            stack.close()  # what was installed before the failure
+            raise
         self._open(stack)
         mujoco.mj_forward(self.model, self.data)
         return self
@@ -157,10 +186,25 @@ class Plant(callbacks.CallbackScope):
         stack.enter_context(
             motor_module.motor_callback(self.model, current_update=self.current_update))
 
+    def _enter_screw(self, stack: contextlib.ExitStack) -> None:
+        """Install the screw's friction callbacks on ``stack``: C if chosen and it can chain,
+        else Python."""
+        self.screw_code, self.screw_code_reason = self._built_screw_code
+        if self.screw_code == "c":
+            try:
+                stack.enter_context(native_screw.screw_callback(self.model))
+                return
+            except native_screw.CannotChain as err:
+                if self.motor_code_requested == "c":
+                    raise
+                self.screw_code, self.screw_code_reason = "python", str(err)
+                _log.info("motor_code auto: the Python screw callbacks (%s)", err)
+        stack.enter_context(screw_module.screw_callback(self.model))
+
     # --- stepping -----------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps with the voltage held."""
-        if not self.active and self.config.motor == "callback":
+        if not self.active and (self.config.motor == "callback" or self.screw_code):
             raise RuntimeError("step() outside 'with plant:': the motor callback is not installed")
         mujoco.mj_step(self.model, self.data, nstep=n)
 

@@ -13,8 +13,9 @@ what is allowed. ``PlantSpec()`` is the paper's plant, today's default, exactly.
 Every dimensional value is a string with its unit, ``"30 mH"``, so that a datasheet's
 number cannot be read in the wrong unit; :data:`UNITS` lists the units each quantity
 takes. ``[motor]`` and ``[drive]`` are required, with every key they list but the
-driver's current limit; ``[simulation]``, ``[sensors]`` and ``[objects.NAME]`` are
-optional. README, "Your own gripper: the plant file", documents the format;
+driver's current limit; ``[simulation]``, ``[sensors]``, ``[screw]`` (the lead screw's
+friction and backlash, :class:`~pso_mujoco.model.params.ScrewParams`) and
+``[objects.NAME]`` are optional. README, "Your own gripper: the plant file", documents the format;
 ``examples/paper.toml`` is the default plant written out.
 
 **The step rule.** The literal Euler current update needs 30 physics steps per electrical
@@ -38,11 +39,14 @@ from decimal import Decimal, InvalidOperation
 
 from pso_mujoco.model.params import (
     DEFAULT_DRIVE,
+    IDEAL_SCREW,
+    MAX_BACKLASH,
     OBJECTS,
     TABLE_I,
     DriveParams,
     MotorParams,
     ObjectParams,
+    ScrewParams,
     SimParams,
     _pad_damping,
     _unknown_name_message,
@@ -103,6 +107,9 @@ UNITS: dict[str, dict[str, Decimal | float]] = {
     "stiffness": {"N/m": _EXACT(1), "N/mm": _EXACT(1000)},
     "damping": {"N*s/m": _EXACT(1), "N*s/mm": _EXACT(1000)},
     "length": {"m": _EXACT(1), "mm": _EXACT("1e-3")},
+    "backlash": {"m": _EXACT(1), "mm": _EXACT("1e-3"), "um": _EXACT("1e-6")},
+    "angle": {"deg": math.pi / 180.0, "rad": _EXACT(1)},
+    "fraction": {"%": _EXACT("0.01")},  # or a plain number: 0.35
 }
 
 
@@ -147,8 +154,22 @@ _OBJECT = {
     "damping": _Key("damping", required=False, zero=True),  # default: the pad's ζ = 2
     "description": _Key("str", required=False),
 }
+#: The lead screw (ScrewParams): friction and backlash, each optional (omitted: ideal). The
+#: thread's efficiencies come either as a datasheet gives them (efficiency with
+#: back_efficiency) or from the thread (friction_coefficient with mean_diameter, the
+#: [drive]'s lead and an optional thread_angle), not both.
+_SCREW = {
+    "coulomb_friction": _Key("force", required=False, zero=True),  # F_c, N at the nut
+    "viscous_friction": _Key("damping", required=False, zero=True),  # b_s, N·s/m
+    "efficiency": _Key("fraction", required=False),  # η_f, (0, 100 %]
+    "back_efficiency": _Key("fraction", required=False),  # η_b <= 1, <= 0: self-locking
+    "friction_coefficient": _Key("fraction", required=False, zero=True),  # μ of the thread
+    "mean_diameter": _Key("length", required=False),  # d_m of the thread
+    "thread_angle": _Key("angle", required=False, zero=True, high=math.pi),  # included
+    "backlash": _Key("backlash", required=False, zero=True, high=MAX_BACKLASH),  # δ
+}
 _TABLES = {"motor": _MOTOR, "drive": _DRIVE, "simulation": _SIMULATION,
-           "sensors": _SENSORS, "objects": None}
+           "sensors": _SENSORS, "screw": _SCREW, "objects": None}
 _TOP = (*_TABLES, "description")
 _REQUIRED_TABLES = ("motor", "drive")
 
@@ -219,10 +240,12 @@ class PlantSpec:
     objects: tuple[ObjectParams, ...] = ()
     source: str = ""
     description: str = ""
+    screw: ScrewParams = IDEAL_SCREW  # the lead screw's friction and backlash ([screw])
     _objects: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        for name, kind in (("motor", MotorParams), ("drive", DriveParams)):
+        for name, kind in (("motor", MotorParams), ("drive", DriveParams),
+                           ("screw", ScrewParams)):
             if not isinstance(getattr(self, name), kind):
                 raise TypeError(f"PlantSpec.{name} must be a {kind.__name__}, "
                                 f"got {type(getattr(self, name)).__name__}")
@@ -264,7 +287,8 @@ class PlantSpec:
 
     def scene_options(self) -> dict:
         """Keyword options of SceneConfig.make / Plant.make / the evaluators for this plant."""
-        return {"motor_params": self.motor, "drive": self.drive, "sim": self.sim}
+        return {"motor_params": self.motor, "drive": self.drive, "sim": self.sim,
+                "screw": self.screw}
 
     def sensor_settings(self) -> dict:
         """The SensorModel fields this plant sets: ``SensorModel(**spec.sensor_settings())``."""
@@ -345,11 +369,12 @@ class _Reader:
             sim = SimParams(timestep=automatic_timestep(motor_params),
                             integrator=simulation["integrator"])
         sensors = self.table("sensors", data.get("sensors", {}))
+        screw = self.screw(data.get("screw", {}), drive_params)
         objects = self.objects(data.get("objects", {}))
         try:
             return PlantSpec(motor=motor_params, drive=drive_params, sim=sim,
                              sensors=tuple(sensors.items()), objects=objects,
-                             source=self.path, description=description)
+                             source=self.path, description=description, screw=screw)
         except ValueError as error:  # pragma: no cover - each case is caught above
             raise ValueError(f"plant file {self.path}: {error}") from None
 
@@ -379,6 +404,68 @@ class _Reader:
             out[key] = self.value(where, spec, value[key])
         return out
 
+    def screw(self, value, drive: DriveParams) -> ScrewParams:
+        """[screw]: the lead screw's friction and backlash (omitted keys: ideal)."""
+        got = self.table("screw", value)
+        given = {key for key in got if key in ("efficiency", "back_efficiency")}
+        thread = {key for key in got if key in ("friction_coefficient", "mean_diameter",
+                                                 "thread_angle")}
+        others = {name: got[name] for name in ("coulomb_friction", "viscous_friction",
+                                               "backlash") if name in got}
+        if given and thread:
+            raise self.fail("screw", f"give the efficiencies (efficiency, back_efficiency) "
+                            "or the thread (friction_coefficient, mean_diameter, "
+                            f"thread_angle), not both: got {', '.join(sorted(given | thread))}")
+        try:
+            if given:
+                if given != {"efficiency", "back_efficiency"}:
+                    missing = ({"efficiency", "back_efficiency"} - given).pop()
+                    raise self.fail(f"screw.{missing}", "missing: efficiency and "
+                                    "back_efficiency go together (a self-locking screw's "
+                                    'back_efficiency is <= 0, e.g. "0 %")')
+                return ScrewParams(forward_efficiency=got["efficiency"],
+                                   back_efficiency=got["back_efficiency"], **others)
+            if thread:
+                for key in ("friction_coefficient", "mean_diameter"):
+                    if key not in thread:
+                        raise self.fail(f"screw.{key}", "missing: the thread needs "
+                                        "friction_coefficient and mean_diameter (and takes "
+                                        "the [drive] lead; thread_angle is optional, 0 deg: "
+                                        "square)")
+                return ScrewParams.from_thread(
+                    lead=drive.lead, mean_diameter=got["mean_diameter"],
+                    friction_coefficient=got["friction_coefficient"],
+                    thread_angle=got.get("thread_angle", 0.0), **others)
+            return ScrewParams(**others)
+        except ValueError as error:
+            if str(error).startswith(self.prefix):
+                raise
+            raise self.fail("screw", str(error)) from None
+
+    def _fraction(self, where: str, spec: _Key, raw):
+        """A dimensionless value: a number (0.35) or a percentage string ("35 %")."""
+        if isinstance(raw, bool) or not isinstance(raw, (int, float, str)):
+            raise self.fail(where, f'expected a number or a percentage, e.g. 0.35 or "35 %", '
+                            f"got {_kind(raw)}")
+        if isinstance(raw, str):
+            match = _NUMBER.match(raw)
+            if not match or _normal_unit(match.group(2)) != "%":
+                raise self.fail(where, f'expected a number or a percentage, e.g. 0.35 or '
+                                f'"35 %", got {raw!r}')
+            value = _to_si(match.group(1), UNITS["fraction"]["%"])
+        else:
+            value = float(raw)
+        if not math.isfinite(value):
+            raise self.fail(where, f"{raw!r} is not a finite number")
+        if where.endswith("back_efficiency"):
+            return value  # any finite value; ScrewParams keeps it at most 1
+        low_ok = value >= 0 if spec.zero else value > 0
+        high = 1.0 if where.endswith(".efficiency") else None
+        if not low_ok or (high is not None and value > high):
+            rule = (">= 0" if spec.zero else "> 0") + (" and at most 100 %" if high else "")
+            raise self.fail(where, f"must be {rule}, got {raw!r}")
+        return value
+
     def _unit_text(self, spec: _Key) -> str:
         if spec.quantity in UNITS:
             return f" (this one in {_or(UNITS[spec.quantity])})"
@@ -396,6 +483,8 @@ class _Reader:
             if raw.lower() not in spec.choices:
                 raise self.fail(where, _unknown_name_message("value", raw, spec.choices))
             return raw.lower()
+        if spec.quantity == "fraction":
+            return self._fraction(where, spec, raw)
         if spec.quantity == "int":
             if isinstance(raw, bool) or not isinstance(raw, int):
                 raise self.fail(where, f"expected a whole number (counts per revolution), got "

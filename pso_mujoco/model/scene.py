@@ -35,16 +35,22 @@ from dataclasses import dataclass
 import mujoco
 
 from pso_mujoco.model import callbacks, native
+from pso_mujoco.model import screw as _screw
 from pso_mujoco.model.params import (
+    BACKLASH_SOLIMP,
+    BACKLASH_SOLREF,
     DEFAULT_DRIVE,
     DEFAULT_SIM,
+    IDEAL_SCREW,
     MOTOR_BACKENDS,
+    NUT_MASS,
     OBJECTS,
     SPRING_PAD_MASS,
     TABLE_I,
     DriveParams,
     MotorParams,
     ObjectParams,
+    ScrewParams,
     SimParams,
     _unknown_name_message,
     object_params,
@@ -66,6 +72,7 @@ __all__ = [
     "standalone_mjcf",
     "standalone_mjcf_path",
     "write_standalone_mjcf",
+    "set_jaw_travel",
 ]
 
 
@@ -88,6 +95,11 @@ class SceneConfig:
     # Doubles of mjData.userdata (<size nuserdata>): room for an in-step C controller's
     # state (pso_mujoco.evaluate.native_control). MuJoCo's physics never reads it.
     userdata: int = 0
+    # The lead screw's friction and backlash (default: the ideal screw, the model unchanged;
+    # README, "Lead-screw friction and backlash"): viscous friction is the nut joint's
+    # damping, backlash splits the nut from the carriage (_split_nut), dry friction adds the
+    # screw actuator and its load sensor (pso_mujoco.model.screw).
+    screw: ScrewParams = IDEAL_SCREW
 
     def __post_init__(self) -> None:
         if not (isinstance(self.userdata, int) and self.userdata >= 0):
@@ -98,15 +110,18 @@ class SceneConfig:
             raise TypeError(
                 f"object must be an ObjectParams, got {type(self.object).__name__}"
             )
+        if not isinstance(self.screw, ScrewParams):
+            raise TypeError(f"screw must be a ScrewParams, got {type(self.screw).__name__}")
 
     @classmethod
     def make(cls, *, object: str | ObjectParams = "nominal", motor: str = "callback",
              motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
-             sim: SimParams = DEFAULT_SIM, userdata: int = 0) -> SceneConfig:
+             sim: SimParams = DEFAULT_SIM, userdata: int = 0,
+             screw: ScrewParams = IDEAL_SCREW) -> SceneConfig:
         """A config from an object name, a user object's MJCF path (or ObjectParams)."""
         obj = resolve_object(object)
         return cls(object=obj, motor=motor, motor_params=motor_params, drive=drive, sim=sim,
-                   userdata=userdata)
+                   userdata=userdata, screw=screw)
 
 
 def model_path(name: str) -> str:
@@ -130,6 +145,8 @@ def build_spec(config: SceneConfig, *, strict: bool = True) -> mujoco.MjSpec:
 
     gripper = mujoco.MjSpec.from_file(model_path("gripper.xml"))
     _set_motor(gripper.actuator("motor"), config)
+    if config.screw != IDEAL_SCREW:  # the ideal screw leaves gripper.xml as it is
+        _set_screw(gripper, config.screw)
     spec.attach(gripper, prefix=GRIPPER, frame=spec.frame("gripper_frame"))
 
     if config.object.kind == "user":
@@ -240,6 +257,76 @@ def _set_motor(actuator: mujoco.MjsActuator, config: SceneConfig) -> None:
     actuator.gainprm[0] = motor.torque_constant
     actuator.dynprm[:3] = [motor.resistance, motor.inductance, motor.back_emf_constant]
     actuator.dynprm[native.SLOT_TAG] = native.MOTOR_TAG
+
+
+# --- the lead screw's friction and backlash (issue 14, item 2) ---------------------------
+#: Names (in gripper.xml's namespace) of what a non-ideal screw adds.
+NUT, SCREW_FRICTION, SCREW_LOAD, BACKLASH, BACKLASH_FORCE = (
+    "nut", "screw_friction", "screw_load", "backlash", "backlash_force")
+
+
+def _set_screw(gripper: mujoco.MjSpec, screw: ScrewParams) -> None:
+    """The screw's backlash, viscous and dry friction on the gripper's spec (README,
+    "Lead-screw friction and backlash")."""
+    nut = _split_nut(gripper, screw.backlash) if screw.backlash > 0 else "carriage"
+    gripper.joint(nut).damping[0] = screw.viscous_friction  # b_s, N·s/m: implicit in Euler
+    if not screw.thread_friction:
+        return
+    # The thread's dry friction: a user-bias actuator on the nut's DOF whose one activation
+    # holds the thread's load, and the load sensor that stores it (pso_mujoco.model.screw).
+    # Added after the motor: MuJoCo computes actuator forces in index order.
+    forward, back = screw.friction_factors
+    actuator = gripper.add_actuator(name=SCREW_FRICTION, target=nut)
+    actuator.trntype = mujoco.mjtTrn.mjTRN_JOINT
+    actuator.gear[0] = 1.0  # N at the nut
+    actuator.dyntype = mujoco.mjtDyn.mjDYN_INTEGRATOR  # act: the load (rate set by the sensor)
+    actuator.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+    actuator.gainprm[0] = 0.0  # no control
+    actuator.biastype = mujoco.mjtBias.mjBIAS_USER
+    actuator.biasprm[_screw.SLOT_TAG] = _screw.SCREW_TAG
+    actuator.biasprm[_screw.SLOT_COULOMB] = screw.coulomb_friction  # F_c, N
+    actuator.biasprm[_screw.SLOT_FORWARD] = forward  # c_f = 1/η_f − 1
+    actuator.biasprm[_screw.SLOT_BACK] = back  # c_b = 1 − η_b
+    gripper.add_sensor(name=SCREW_LOAD, type=mujoco.mjtSensor.mjSENS_USER,
+                       objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=SCREW_FRICTION, dim=1,
+                       needstage=mujoco.mjtStage.mjSTAGE_ACC,
+                       datatype=mujoco.mjtDataType.mjDATATYPE_REAL)
+
+
+def _split_nut(gripper: mujoco.MjSpec, backlash: float) -> str:
+    """Backlash: the nut becomes a body of its own on a slide joint "nut", which the motor
+    drives (rotor angle = gear · nut travel), and a tendon limit lets the carriage move
+    ±backlash/2 about it; the carriage keeps its joint, end stops, jaw and load cell."""
+    carriage = gripper.body("carriage")
+    drawn = gripper.geom("nut")
+    body = gripper.worldbody.add_body(name=NUT, pos=carriage.pos, childclass="gripper")
+    body.add_joint(name=NUT, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[-1.0, 0.0, 0.0])
+    geom = body.add_geom(type=drawn.type, size=drawn.size, pos=drawn.pos,
+                         material=drawn.material, mass=NUT_MASS)  # kg
+    geom.alt.type = mujoco.mjtOrientation.mjORIENTATION_ZAXIS  # as gripper.xml draws it
+    geom.alt.zaxis = [1.0, 0.0, 0.0]
+    gripper.delete(drawn)
+    geom.name = "nut"
+    block = gripper.geom("carriage_block")
+    block.mass = block.mass - NUT_MASS  # kg: the moving mass stays 0.1 kg
+    gripper.actuator("motor").target = NUT
+    tendon = gripper.add_tendon(name=BACKLASH, limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                                range=[-backlash / 2, backlash / 2])  # m, carriage − nut
+    tendon.solref_limit = list(BACKLASH_SOLREF)
+    tendon.solimp_limit = list(BACKLASH_SOLIMP)
+    tendon.wrap_joint("carriage", 1.0)
+    tendon.wrap_joint(NUT, -1.0)
+    gripper.add_sensor(name=BACKLASH_FORCE, type=mujoco.mjtSensor.mjSENS_TENDONLIMITFRC,
+                       objtype=mujoco.mjtObj.mjOBJ_TENDON, objname=BACKLASH)
+    return NUT
+
+
+def set_jaw_travel(model: mujoco.MjModel, data: mujoco.MjData, travel: float) -> None:
+    """Put the jaw at ``travel`` (m) of closing travel, and the nut with it (backlash)."""
+    data.qpos[int(model.joint(GRIPPER + "carriage").qposadr[0])] = travel
+    nut = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, GRIPPER + NUT)
+    if nut >= 0:
+        data.qpos[int(model.jnt_qposadr[nut])] = travel
 
 
 def _set_spring(joint: mujoco.MjsJoint, obj: ObjectParams) -> None:
