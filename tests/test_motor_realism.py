@@ -333,7 +333,7 @@ def test_the_plant_file_reads_both(tmp_path):
     spec = load_plant(path)
     assert spec.current_limit == CurrentLimit(3.0) and spec.thermal == HEAT
     assert spec.scene_options()["thermal"] == HEAT
-    assert set(PlantSpec().scene_options()) == {"motor_params", "drive", "sim"}
+    assert set(PlantSpec().scene_options()) == {"motor_params", "drive", "sim", "screw"}
     with Plant.make(object="nominal", **spec.scene_options()) as plant:
         assert plant.model.na == 2 and plant.winding_temperature == 25.0
     path.write_text(PLANT.replace('ambient_temperature = "25 degC"\n', ""))
