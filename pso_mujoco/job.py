@@ -32,7 +32,7 @@ from pso_mujoco.control import CONTROLLERS, ControllerConfig
 from pso_mujoco.control.cycle import GripCycle, Phase
 from pso_mujoco.control.sensors import SensorModel
 from pso_mujoco.control.types import NOMINAL_OPTIMUM, CycleResult, ImpedanceParams, Trace
-from pso_mujoco.evaluate.faults import Fault, FaultInjector, check_faults
+from pso_mujoco.evaluate.faults import Fault, FaultInjector, check_faults, objects_seen
 from pso_mujoco.evaluate.native_control import CONTROL_CODES
 from pso_mujoco.evaluate.online import InStepEvaluator
 from pso_mujoco.evaluate.protocol import MODES, Evaluator
@@ -174,6 +174,13 @@ class JobConfig:
         return name if self.change_to is None else f"{name}-to-{self.change_to}"
 
     @property
+    def objects_seen(self) -> tuple[ObjectParams, ...]:
+        """What the load cell can meet: the object, the stiffness faults' versions of it and
+        the mid-run change (the load-cell plausibility bound covers the stiffest)."""
+        change = () if self.resolved_change is None else (self.resolved_change,)
+        return objects_seen(self.resolved_object, self.faults) + change
+
+    @property
     def final_object(self) -> ObjectParams:
         """The object the final grip holds: the changed one after a mid-run change."""
         return self.resolved_change or self.resolved_object
@@ -225,6 +232,7 @@ class JobResult:
     learning_peak_force: float
     learning_bangbang_fraction: float
     learning_trips: int
+    learning_glitches: int  # load-cell readings held over as implausible while learning
     sim_time: float
     wall_time: float
     model: object = field(repr=False)  # the compiled MjModel, for rendering
@@ -248,9 +256,10 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
     rng = np.random.default_rng(config.seed)
     preset = CONTROLLERS[config.controller]
     spec = config.resolved_plant
-    controller = ControllerConfig.for_plant(spec.motor, spec.drive, bang_bang=preset.bang_bang)
+    controller = ControllerConfig.for_plant(spec.motor, spec.drive, bang_bang=preset.bang_bang,
+                                            objects=config.objects_seen)
     cycle = GripCycle(force_command=config.force)
-    peaks, bangbang = [], []
+    peaks, bangbang, glitches = [], [], []
 
     injector = None
     if config.faults:  # their own stream: the PSO draws as in the run without faults
@@ -260,6 +269,7 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
     def on_cycle(result: CycleResult) -> None:
         peaks.append(result.peak_force)
         bangbang.append(result.bangbang_fraction)
+        glitches.append(result.glitches)
         _log_cycle(result, log)
 
     # A fixed controller runs no tuning: its given (m, b, k) go straight to the final grip.
@@ -304,7 +314,8 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
         config=config, reports=reports, best=best, final=final,
         learning_peak_force=max(peaks) if peaks else None,
         learning_bangbang_fraction=float(np.mean(bangbang)) if bangbang else None,
-        learning_trips=sum(r.trips for r in reports), sim_time=sim_time,
+        learning_trips=sum(r.trips for r in reports), learning_glitches=sum(glitches),
+        sim_time=sim_time,
         wall_time=time.perf_counter() - start, model=model,
         faults=injector.report() if injector is not None else [], recoveries=recoveries,
         true_peak_force=injector.peak_force if injector is not None else None,
@@ -335,6 +346,9 @@ def _log_cycle(result: CycleResult, log: Callable[[str], None]) -> None:
     """The log lines of one cycle: its fault events, a failure and the recovery."""
     for line in result.faults:
         log(line)
+    if result.glitches:
+        log(f"cycle at t={result.start_time:.2f} s: {result.glitches} implausible load-cell "
+            "reading(s) held over")
     if result.failed:
         recovery = f"; recovery: {result.recovery}" if result.recovery else ""
         log(f"cycle at t={result.start_time:.2f} s scored 0: {result.failed}{recovery}")
@@ -466,10 +480,12 @@ def summary(result: JobResult, *, video: str | None, figure: str,
         "best_ise_per_iteration": [_finite_or_none(v) for v in best_ise],
         "final": {"object": config.final_object.name,
                   "stiffness_N_per_m": _finite_or_none(config.final_object.stiffness),
-                  **result.final.metrics(config.force)},
+                  **result.final.metrics(config.force),
+                  "load_cell_glitches": result.final.result.glitches},
         "learning": {"peak_force_N": result.learning_peak_force,
                      "bangbang_fraction": result.learning_bangbang_fraction,
-                     "force_limit_trips": result.learning_trips},
+                     "force_limit_trips": result.learning_trips,
+                     "load_cell_glitches": result.learning_glitches},
         "sim_time_s": result.sim_time,
         "wall_time_s": result.wall_time,
         "realtime_factor": result.sim_time / result.wall_time,

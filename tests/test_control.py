@@ -172,7 +172,10 @@ def test_entry_into_band_is_bumpless():
 
 
 def test_force_limit_cuts_the_drive_until_cleared():
-    c = ScalarHybridForceController(config=ControllerConfig(force_limit=50.0), gear=GEAR)
+    # A raw step to 51 N: the plausibility check off (it would hold a one-tick step over;
+    # tests/test_load_cell_plausibility.py).
+    c = ScalarHybridForceController(
+        config=ControllerConfig(force_limit=50.0, force_rate_bound=math.inf), gear=GEAR)
     c.reset(0.0)
     assert c.update(10.0, 0.0, 0.0) == V
     assert c.update(10.0, 51.0, 0.0) == 0.0

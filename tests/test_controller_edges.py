@@ -113,8 +113,10 @@ def test_force_limit_cuts_the_drive_while_opening(form, n):
     """Above the limit the drive is cut and stays cut in position mode too."""
     limit = 50.0
     travel = 0.020  # m: the jaw at 20 mm, opening to OPEN_POSITION
-    controller = make_controller(ControllerConfig(force_limit=limit), n, form=form,
-                                 angle=GEAR * travel)
+    # Raw steps to the limit and past it: the plausibility check off (it would hold a
+    # one-tick step over; tests/test_load_cell_plausibility.py).
+    controller = make_controller(ControllerConfig(force_limit=limit, force_rate_bound=math.inf),
+                                 n, form=form, angle=GEAR * travel)
     _set(controller, "force_mode", False)
     _set(controller, "position_target", OPEN_POSITION)
     angle = GEAR * travel
@@ -142,15 +144,18 @@ GOOD = ImpedanceParams(m=0.01, b=14.0, k=2.5)  # near the nominal optimum (READM
 #: about 0.36 s (measured), so a spike 0.05 s into the cycle lands in it. The spike trips
 #: the cycle, whose recovery (the servo opening the jaw, about 0.3 s) is under way 0.2 s
 #: into the cycle: the second spike lands in it. 200 N on top of at most 10 N of true force
-#: reads above the 147 N limit; the true force never comes near it.
+#: reads above the 147 N limit; the true force never comes near it. The load-cell
+#: plausibility check is off here (force_rate_bound=inf): on, it holds a one-sample spike
+#: over and nothing trips (tests/test_load_cell_plausibility.py).
 SPIKES = ("spike:load_cell:cycle=1,at=0.05,size=200", "spike:load_cell:cycle=1,at=0.2,size=200")
 CHECK = 0.01  # s, the evaluator's check_every: a cycle ends at the first check after a trip
 
 
 def test_load_cell_above_the_limit_while_opening_and_recovering_is_cut_and_reported():
     injector = FaultInjector(faults=[Fault.parse(s) for s in SPIKES])
-    with Plant.make(object="nominal") as plant, InStepEvaluator(plant=plant,
-                                                                faults=injector) as evaluator:
+    unchecked = ControllerConfig(force_rate_bound=math.inf)
+    with Plant.make(object="nominal") as plant, InStepEvaluator(
+            plant=plant, faults=injector, controller=unchecked) as evaluator:
         first = evaluator.run_cycle(GOOD)
         trace = evaluator.record(20_000)
         spiked = evaluator.run_cycle(GOOD)

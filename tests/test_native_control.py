@@ -71,7 +71,8 @@ def test_the_c_state_is_the_parsed_layout_and_fits_the_reserved_userdata():
 # --- one tick, no physics ---------------------------------------------------------------
 def _stream(steps: int, seed: int):
     """Readings that take every branch: contact, overshoot past the limit, broken readings,
-    travel past the guards."""
+    travel past the guards, load-cell glitches (single spikes, a short burst held over, a
+    long one taken as real)."""
     rng = np.random.default_rng(seed)
     t = np.arange(steps) * 1e-3
     force = np.clip(12.0 * (1 - np.exp(-t / 0.05)) + 1.5 * np.sin(40 * t), 0, None)
@@ -81,6 +82,9 @@ def _stream(steps: int, seed: int):
         force[index] = rng.choice([math.nan, math.inf, -math.inf, 400.0])
     for index in rng.choice(steps, 6, replace=False):
         angle[index] = rng.choice([math.nan, math.inf])
+    quarter = steps // 4
+    force[quarter:quarter + 3] = 300.0  # held over: a glitch of 3 ticks
+    force[quarter + 40:quarter + 48] = 300.0  # past the 5-tick hold-over: real, a trip
     ramp = slice(steps // 2, steps // 2 + 200)  # past the guards' travel, no force
     angle[ramp] = np.linspace(2.0, 14.0, 200)
     force[ramp] = 0.1
@@ -94,12 +98,13 @@ def _compared_slots(runner) -> np.ndarray:
                            nc._CONTROLLER + nc._RUNNER + nc._INDIRECT + nc._DIRECT + nc._PARAMS))
 
 
+@pytest.mark.parametrize("bound", [None, math.inf], ids=["plausibility", "unchecked"])
 @pytest.mark.parametrize(("vector", "form", "bang"), [
     (False, "indirect", True), (False, "direct", True), (False, "indirect", False),
     (True, "indirect", True), (True, "direct", False)])
-def test_one_c_tick_is_the_python_tick_bit_for_bit(vector, form, bang):
+def test_one_c_tick_is_the_python_tick_bit_for_bit(vector, form, bang, bound):
     law = Impedance(form=form)
-    config = ControllerConfig(bang_bang=bang, force_limit=30.0)
+    config = ControllerConfig(bang_bang=bang, force_limit=30.0, force_rate_bound=bound)
     cycle = GripCycle(hold_time=0.3, open_timeout=0.2, close_timeout=0.5, max_travel=0.09,
                       search_travel=0.05)
     if vector:
@@ -125,6 +130,7 @@ def test_one_c_tick_is_the_python_tick_bit_for_bit(vector, form, bang):
     controller.reset(0.0)
     runner.start()
     load(block)
+    trips = 0
     for i in range(len(force)):
         if i % 400 == 200:  # the evaluator's moves between ticks: re-arm, retreat, restart
             controller.clear_trip()
@@ -133,11 +139,15 @@ def test_one_c_tick_is_the_python_tick_bit_for_bit(vector, form, bang):
         want = runner.tick(force[i], angle[i])
         got = tick(block.ctypes.data, float(force[i]), float(angle[i]), int(vector))
         assert got == float(np.ravel(want)[0]), i
+        trips += bool(block[nc.SLOT["tripped"]])
         load(expected)
         assert np.array_equal(block[slots], expected[slots], equal_nan=True), (
             i, [nc.FIELDS[s] for s in slots if not (block[s] == expected[s]
                                                    or (block[s] != block[s]
                                                        and expected[s] != expected[s]))])
+    assert trips, "the stream trips"
+    glitches = block[nc.SLOT["glitches"]]
+    assert glitches > 0 if bound is None else glitches == 0
 
 
 # --- online: the same cycles on the running plant ---------------------------------------

@@ -53,13 +53,18 @@ class Setup:
 
 
 @st.composite
-def configs(draw) -> Setup:
+def configs(draw, *, plausibility: bool = True) -> Setup:
+    """A drawn controller; ``plausibility`` False: no load-cell check (the raw readings)."""
+    bound = (draw(st.one_of(st.just(math.inf), st.floats(0.01, 1e3))) if plausibility
+             else math.inf)
     return Setup(config=ControllerConfig(
         supply_voltage=draw(st.floats(0.1, 100.0)),
         error_upper=draw(st.floats(0.01, 50.0)),
         error_lower=-draw(st.floats(0.01, 50.0)),
         bang_bang=draw(st.booleans()),
         force_limit=draw(st.floats(1.0, 1e4)),
+        force_rate_bound=bound,
+        glitch_hold=draw(st.integers(1, 8)),
     ), form=draw(st.sampled_from(["indirect", "direct"])))
 
 
@@ -129,7 +134,7 @@ def test_bang_bang_sign_follows_the_error(error, lower, upper, voltage):
 
 
 @PROPERTIES
-@given(config=configs().filter(lambda c: c.bang_bang), m=BOX, b=BOX, k=BOX,
+@given(config=configs(plausibility=False).filter(lambda c: c.bang_bang), m=BOX, b=BOX, k=BOX,
        angle=st.floats(-100.0, 100.0),
        errors=st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=30))
 def test_hybrid_controller_bang_bang_sign_follows_the_error(config, m, b, k, angle, errors):
@@ -214,6 +219,13 @@ NAN = math.nan
     (lambda: ControllerConfig(force_limit=-5.0), "ControllerConfig.force_limit must be finite"),
     (lambda: ControllerConfig(supply_voltage=NAN), "ControllerConfig.supply_voltage must be"),
     (lambda: ControllerConfig(kd=-1.0), "ControllerConfig.kd must be finite and >= 0, got -1.0"),
+    (lambda: ControllerConfig(force_rate_bound=0.0),
+     "ControllerConfig.force_rate_bound must be > 0 (N per control period; inf: no check), "
+     "got 0.0"),
+    (lambda: ControllerConfig(force_rate_bound=NAN), "force_rate_bound must be > 0"),
+    (lambda: ControllerConfig(glitch_hold=0),
+     "ControllerConfig.glitch_hold must be an int >= 1 (readings), got 0"),
+    (lambda: ControllerConfig(glitch_hold=2.5), "glitch_hold must be an int >= 1"),
     (lambda: GripCycle(force_command=-10.0), "GripCycle.force_command must be finite and > 0"),
     (lambda: GripCycle(contact_threshold=-0.5), "GripCycle.contact_threshold must be finite"),
     (lambda: GripCycle(contact_threshold=12.0), "contact_threshold must be below force_command"),

@@ -329,7 +329,7 @@ def test_pi_law_scalar_and_vector_forms_agree_in_the_envelope():
         controller.set_params(tuple(row))
     for step in range(400):  # in and out of the band, with a trip near the end
         force = 10.0 + 3.0 * math.sin(step / 15.0) + rng.normal(0.0, 0.5, 2)
-        if step == 390:
+        if step >= 390:  # held over as a glitch for 5 ticks, then taken as real: a trip
             force[1] = 40.0
         angle = rng.normal(1.0, 0.01, 2)
         out = vector.update(10.0, force, angle).copy()

@@ -12,7 +12,10 @@ The cost of the cycle is the paper's ISE, ∫e² dt, over the hold phase. The
 close phase is reported too, but not scored: it is bang-bang at full voltage
 whatever (m, b, k) are, so its ISE (about 10 N² s on the soft object) is the
 same for every particle and would only bury the differences the swarm must
-see. Vectorised over ``n`` simulations like the controller.
+see. Vectorised over ``n`` simulations like the controller. A load-cell reading the
+controller held over as a glitch (:mod:`pso_mujoco.control.laws`, "Load-cell
+plausibility") counts in ``glitches``; the metrics and the phases see the reading the
+controller used in its place.
 
 **Travel guards** (off unless the cycle sets them; :class:`~pso_mujoco.evaluate.online.
 InStepEvaluator` sets both from its plant). With no object between the jaws the
@@ -104,12 +107,14 @@ class CycleMetrics:
 
     ise: np.ndarray  # N²·s, ∫e² over the hold phase: the cost
     close_ise: np.ndarray  # N²·s, ∫e² over the close phase (not scored)
-    peak_force: np.ndarray  # N, highest load-cell reading in the cycle
+    peak_force: np.ndarray  # N, highest load-cell reading in the cycle (as the controller
+    # used it: a glitch held over counts as the reading held)
     max_abs_error: np.ndarray  # N, over close and hold
     bangbang_fraction: np.ndarray  # share of force-mode ticks spent in bang-bang
     reached_band: np.ndarray  # bool: the error entered the band before close_timeout
     tripped: np.ndarray  # bool: the force limit cut the drive
     stop: np.ndarray  # int: the runner's early stop, index of STOP_REASONS
+    glitches: np.ndarray  # int: load-cell readings held over as implausible in the cycle
 
 
 class GripCycleRunner:
@@ -130,6 +135,7 @@ class GripCycleRunner:
         self._ise, self._close_ise = np.zeros(n), np.zeros(n)
         self._peak, self._max_error = np.zeros(n), np.zeros(n)
         self._force_ticks, self._bangbang_ticks = np.zeros(n), np.zeros(n)
+        self._glitches = np.zeros(n, dtype=np.int64)
         self._reached = np.zeros(n, dtype=bool)
         self._error = np.zeros(n)
         self._tmp = np.zeros(n)
@@ -145,8 +151,8 @@ class GripCycleRunner:
         self.phase[which] = _OPENING
         self.phase_time[which] = 0.0
         for array in (self._ise, self._close_ise, self._peak, self._max_error,
-                      self._force_ticks, self._bangbang_ticks):
-            array[which] = 0.0
+                      self._force_ticks, self._bangbang_ticks, self._glitches):
+            array[which] = 0
         self._reached[which] = False
         self.stop[which] = _STOP_NONE
         self._retreating[which] = False
@@ -176,6 +182,10 @@ class GripCycleRunner:
         controller = self.controller
         h = controller.config.control_period
         voltage = controller.update(self.command, force, angle)
+        glitch = controller.glitch
+        if glitch.any():  # a reading held over: the cycle sees what the controller used
+            self._glitches += glitch
+            force = np.where(glitch, controller.accepted, force)
         self.phase_time += h
         phase = self.phase
         scoring = phase == _CLOSING
@@ -268,6 +278,7 @@ class GripCycleRunner:
             reached_band=self._reached.copy(),
             tripped=self.controller.tripped.copy(),
             stop=self.stop.copy(),
+            glitches=self._glitches.copy(),
         )
 
 
@@ -288,7 +299,7 @@ class ScalarGripCycleRunner:
 
     def _clear(self) -> None:
         self._ise = self._close_ise = self._peak = self._max_error = 0.0
-        self._force_ticks = self._bangbang_ticks = 0
+        self._force_ticks = self._bangbang_ticks = self._glitches = 0
         self._reached = False
 
     def start(self) -> None:
@@ -318,6 +329,9 @@ class ScalarGripCycleRunner:
         controller = self.controller
         h = controller.config.control_period
         voltage = controller.update(self.command, force, angle)
+        if controller.glitch:  # a reading held over: the cycle sees what the controller used
+            self._glitches += 1
+            force = controller.accepted
         self.phase_time += h
         phase = self.phase
         error = self.command - force
@@ -395,4 +409,5 @@ class ScalarGripCycleRunner:
             bangbang_fraction=np.array([self._bangbang_ticks / ticks]),
             reached_band=np.array([self._reached]), tripped=np.array([self.controller.tripped]),
             stop=np.array([self.stop], dtype=np.int8),
+            glitches=np.array([self._glitches], dtype=np.int64),
         )

@@ -58,6 +58,22 @@ a voltage. :class:`Impedance` (either form below) is the paper's; a user's law (
 force controller, say: ``tests/test_protocols.py``) gets the same envelope, grip
 cycle, guards, force limit and metrics by implementing the same three members.
 
+**Load-cell plausibility.** The plant bounds how fast the true force can climb: a
+reading more than ``force_rate_bound`` (N per control period, :func:`force_rise_bound`)
+(times the ticks since the last accepted one) above the ceiling, the highest reading
+accepted since :meth:`~HybridForceController.reset`, is a glitch: the tick uses the last
+accepted reading in its place, counts it (``glitches``) and cannot trip on it. At most
+``glitch_hold`` readings in a row are held over; the next one is accepted as it is, so a
+persistent rise is real and trips. Falls are never held: losing contact drops the true
+force at once, and a held-over high reading could only push the controller away from
+the object. The ceiling, not the last reading, is the reference, so that the return
+after a fall (contact made again, a zero reading gone, the one-sample contact dropout
+MuJoCo gives under bang-bang) is plausible too: the true force cannot climb past its
+earlier peak faster than the plant allows. After :meth:`~HybridForceController.reset`
+and :meth:`~HybridForceController.rearm` (the evaluators' object swap: the force steps
+with the stiffness) the next ``glitch_hold`` readings are accepted as they are, the
+ceiling their peak. A non-finite reading is never a glitch (it latches ``diverged``).
+
 **Safety.** A measured force above ``force_limit`` cuts the drive (u = 0) and
 latches ``tripped`` until :meth:`HybridForceController.clear_trip`. A non-finite
 reading (force or angle: a broken sensor) or a non-finite output cuts the drive
@@ -79,9 +95,11 @@ from pso_mujoco.control.types import IMPEDANCE_SPACE, ParameterSpace
 from pso_mujoco.model.params import (
     DEFAULT_DRIVE,
     LOAD_CELL_RATING_N,
+    OBJECTS,
     TABLE_I,
     DriveParams,
     MotorParams,
+    ObjectParams,
     _require_positive,
     _unknown_name_message,
 )
@@ -99,8 +117,12 @@ __all__ = [
     "ScalarLaw",
     "Signals",
     "VectorLaw",
+    "FORCE_RISE_MARGIN",
+    "GLITCH_HOLD",
     "admittance_step",
     "bang_bang",
+    "force_rise_bound",
+    "plant_force_rise_bound",
     "direct_voltage",
     "servo_voltage",
     "inner_loop_gains",
@@ -231,6 +253,70 @@ def servo_gains(motor: MotorParams, *, control_period: float = 1e-3) -> tuple[fl
 _DEFAULT_KP, _DEFAULT_KD = inner_loop_gains()
 
 
+# --- load-cell plausibility ----------------------------------------------------------------
+#: The safety factor of :func:`force_rise_bound` on the plant's own rise.
+FORCE_RISE_MARGIN = 2.0
+#: Load-cell readings held over as glitches at most in a row (5 ms at 1 kHz): the next one
+#: is accepted as it is. A single-sample spike (the spike fault's default) is one.
+GLITCH_HOLD = 5
+
+
+def force_rise_bound(stiffness: float, damping: float, jaw_speed: float, period: float,
+                     margin: float = FORCE_RISE_MARGIN) -> float:
+    """N: the most the true load-cell force can climb in one control period, times ``margin``.
+
+    ``margin · (K·v·h + c·v)``: the spring (``stiffness`` K, N/m) squeezed at the no-load
+    jaw speed v (m/s) for one period h (s), plus the pad's damper (``damping`` c, N·s/m)
+    taking up the full jaw speed at once (the jaw striking the pad). The drive cannot close
+    faster than v (the motor's poles are real: no overshoot of the no-load speed). At 24 V
+    (v = 46.6 mm/s), h = 1 ms, margin 2:
+
+    ========  ======  =========  =======  =======  ==========
+    object    K N/m   c N·s/m    K·v·h N  c·v N    bound N
+    ========  ======  =========  =======  =======  ==========
+    soft      200     8.0        0.0093   0.373    0.764
+    nominal   1000    17.9       0.0466   0.834    1.76
+    hard      5000    40.0       0.233    1.864    4.19
+    sponge    596     0          0.0278   0        0.0556
+    ========  ======  =========  =======  =======  ==========
+
+    Measured (tests/test_load_cell_plausibility.py), the true reading's largest climb
+    above its running peak in ordinary grips is the jaw striking the pad: 0.80 N on soft
+    (more than soft's own row: the 20 g pad brought to jaw speed through the 2 ms contact
+    adds about m·v/τ = 0.47 N), 1.00 N nominal, 1.30 N hard, 0.34 N sponge. Hence
+    :func:`plant_force_rise_bound` never goes below the hardest built-in object's row.
+    (Over the *last* reading the climb reaches 10 N: under bang-bang MuJoCo's contact
+    drops out for one sample and comes back; hence the check's reference is the peak.)
+    On a plant whose gear is 1 (angle as position) K is in N/rad and v in rad/s.
+    """
+    for name, value, unit in (("stiffness", stiffness, "N/m"), ("damping", damping, "N·s/m")):
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"force_rise_bound: {name} must be finite and >= 0 ({unit}), "
+                             f"got {value!r}")
+    _require_positive("force_rise_bound: jaw_speed", jaw_speed, "m/s")
+    _require_positive("force_rise_bound: period", period, "s")
+    _require_positive("force_rise_bound: margin", margin)
+    return margin * (stiffness * jaw_speed * period + damping * jaw_speed)
+
+
+def plant_force_rise_bound(motor: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
+                           *, period: float = 1e-3, objects: tuple[ObjectParams, ...] = (),
+                           margin: float = FORCE_RISE_MARGIN) -> float:
+    """N per control period: :func:`force_rise_bound` for the stiffest object a run can see.
+
+    The largest over the built-in spring objects (hard: 4.19 N on the paper's gripper at
+    1 ms) and ``objects`` (those that declare a stiffness: a user object without one, or
+    the flex sponge at its small-strain estimate, never raise it), at ``drive``'s no-load
+    jaw speed with ``motor``. The built-ins stay in, so that a swap to any of them, and the
+    impact of the jaw on a light pad (:func:`force_rise_bound`), is covered.
+    """
+    speed = drive.jaw_speed(motor)
+    candidates = [obj for obj in OBJECTS.values() if obj.kind == "spring"]
+    candidates += [obj for obj in objects if math.isfinite(obj.stiffness)]
+    return max(force_rise_bound(obj.stiffness, obj.damping, speed, period, margin)
+               for obj in candidates)
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """Settings of the hybrid controller's envelope (the paper's values where it gives them).
@@ -248,11 +334,29 @@ class ControllerConfig:
     kd: float = _DEFAULT_KD  # V·s/rad
     velocity_cutoff: float = 100.0  # Hz, low-pass on the encoder's difference
     force_limit: float = LOAD_CELL_RATING_N  # N, drive cut above this (load-cell rating)
+    # N per control period: a reading this far above the highest accepted one (per tick
+    # since the last accepted) is a glitch, held over (module docstring). None: the paper's
+    # gripper's, plant_force_rise_bound() at this control_period (4.19 N at 1 ms: the hard
+    # object); for_plant() derives it for a plant and its objects; inf: no check.
+    force_rate_bound: float | None = None
+    glitch_hold: int = GLITCH_HOLD  # readings held over at most in a row, then accepted
 
     def __post_init__(self) -> None:
         for name, unit in (("control_period", "s"), ("supply_voltage", "V"),
                            ("velocity_cutoff", "Hz"), ("force_limit", "N")):
             _require_positive(f"ControllerConfig.{name}", getattr(self, name), unit)
+        if self.force_rate_bound is None:
+            object.__setattr__(self, "force_rate_bound",
+                               plant_force_rise_bound(period=self.control_period))
+        bound = self.force_rate_bound
+        if not (isinstance(bound, (int, float)) and not isinstance(bound, bool) and bound > 0):
+            raise ValueError(f"ControllerConfig.force_rate_bound must be > 0 (N per control "
+                             f"period; inf: no check), got {bound!r}")
+        object.__setattr__(self, "force_rate_bound", float(bound))
+        hold = self.glitch_hold
+        if not (isinstance(hold, int) and not isinstance(hold, bool) and hold >= 1):
+            raise ValueError(f"ControllerConfig.glitch_hold must be an int >= 1 (readings), "
+                             f"got {hold!r}")
         for name in ("kp", "kd"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -265,13 +369,18 @@ class ControllerConfig:
             )
 
     @classmethod
-    def for_plant(cls, motor: MotorParams, drive: DriveParams, **settings) -> ControllerConfig:
+    def for_plant(cls, motor: MotorParams, drive: DriveParams, *,
+                  objects: tuple[ObjectParams, ...] = (), **settings) -> ControllerConfig:
         """The settings for a plant: servo gains from its motor (:func:`servo_gains`), ±V
-        from its drive; ``settings``: any other field. ``for_plant(TABLE_I,
-        DEFAULT_DRIVE)`` is ``ControllerConfig()``. A ValueError where the motor's servo
-        cannot be placed."""
+        from its drive, the load-cell plausibility bound from its jaw speed and the
+        ``objects`` the run can see (:func:`plant_force_rise_bound`); ``settings``: any
+        other field. ``for_plant(TABLE_I, DEFAULT_DRIVE)`` is ``ControllerConfig()``. A
+        ValueError where the motor's servo cannot be placed."""
         period = settings.get("control_period", cls.control_period)
         kp, kd = servo_gains(motor, control_period=period)
+        if settings.get("force_rate_bound") is None:
+            settings["force_rate_bound"] = plant_force_rise_bound(
+                motor, drive, period=period, objects=tuple(objects))
         return cls(kp=kp, kd=kd, supply_voltage=drive.supply_voltage, **settings)
 
 
@@ -585,10 +694,19 @@ class HybridForceController:
         self.last_angle = z(n)  # rad
         self.error = z(n)  # N, the last force error
         self.voltage = z(n)  # V, the output
+        # Load-cell plausibility (module docstring).
+        self.accepted = z(n)  # N, the last accepted reading (the hold-over value)
+        self.ceiling = np.full(n, np.nan)  # N, highest accepted since reset (nan: none yet)
+        self.held = z(n, dtype=np.int64)  # readings held over in a row
+        self.glitch = z(n, dtype=bool)  # this tick's reading was held over
+        self.glitches = z(n, dtype=np.int64)  # readings held over since reset
+        self.arming = np.full(n, config.glitch_hold, dtype=np.int64)  # readings still
+        # accepted unchecked (after reset or rearm)
         self._signals = Signals(z(n))
 
     _STATE = ("force_mode", "position_target", "in_band", "tripped", "diverged", "speed",
-              "last_angle", "error", "voltage")
+              "last_angle", "error", "voltage", "accepted", "ceiling", "held", "glitch",
+              "glitches", "arming")
 
     # --- setup -----------------------------------------------------------------------
     def set_params(self, values) -> None:
@@ -598,17 +716,28 @@ class HybridForceController:
     def reset(self, angle) -> None:
         """Start from rest at encoder ``angle`` (rad): filters settled, no law state."""
         self.last_angle[:] = angle
-        for array in (self.speed, self.error, self.voltage):
+        for array in (self.speed, self.error, self.voltage, self.accepted):
             array[:] = 0.0
         self.in_band[:] = False
         self.tripped[:] = False
         self.diverged[:] = False
+        self.ceiling[:] = np.nan
+        self.held[:] = 0
+        self.glitch[:] = False
+        self.glitches[:] = 0
+        self.arming[:] = self.config.glitch_hold
         self.law.reset()
 
     def clear_trip(self) -> None:
         """Clear the force-limit trip and the divergence latch (the drive may run again)."""
         self.tripped[:] = False
         self.diverged[:] = False
+
+    def rearm(self) -> None:
+        """Accept the next ``glitch_hold`` load-cell readings as they are: the object was
+        swapped (its force steps with the stiffness, faster than any plant climbs)."""
+        self.arming[:] = self.config.glitch_hold
+        self.held[:] = 0
 
     def state(self) -> dict[str, np.ndarray]:
         """Envelope and law state (copies): what :meth:`load_state` restores."""
@@ -640,6 +769,20 @@ class HybridForceController:
             self.diverged |= ~(finite_angle & finite_force)
             angle = np.where(finite_angle, angle, self.last_angle)
             force = np.where(finite_force, force, force_command - self.error)
+        # Plausibility: a finite reading too far above the ceiling is held over (a nan
+        # ceiling, nothing accepted yet, compares False: the reading is accepted).
+        held, arming = self.held, self.arming
+        glitch = ((force > self.ceiling + cfg.force_rate_bound * (held + 1))
+                  & (held < cfg.glitch_hold) & (arming == 0) & finite_force)
+        accept = finite_force & ~glitch
+        self.glitch[:] = glitch
+        if glitch.any():
+            self.glitches += glitch
+            force = np.where(glitch, self.accepted, force)
+        held[:] = np.where(glitch, held + 1, np.where(accept, 0, held))
+        arming[:] = np.where(accept & (arming > 0), arming - 1, arming)
+        self.accepted[:] = np.where(accept, force, self.accepted)
+        self.ceiling[:] = np.where(accept & ~(force <= self.ceiling), force, self.ceiling)
         # Encoder speed: backward difference through a low-pass filter.
         self.speed += self._a_velocity * ((angle - self.last_angle) / h - self.speed)
         self.last_angle[:] = angle
@@ -680,7 +823,8 @@ class ScalarHybridForceController:
 
     __slots__ = ("config", "gear", "parameters", "law", "_a_velocity", "_signals",
                  "force_mode", "position_target", "in_band", "tripped", "diverged", "speed",
-                 "last_angle", "error", "voltage")
+                 "last_angle", "error", "voltage", "accepted", "ceiling", "held", "glitch",
+                 "glitches", "arming")
 
     def __init__(self, *, gear: float, config: ControllerConfig = ControllerConfig(),
                  law: ControlLaw = Impedance()) -> None:
@@ -700,24 +844,50 @@ class ScalarHybridForceController:
 
     def reset(self, angle: float) -> None:
         self.last_angle = float(angle)
-        self.speed = self.error = self.voltage = 0.0
-        self.in_band = self.tripped = self.diverged = False
+        self.speed = self.error = self.voltage = self.accepted = 0.0
+        self.in_band = self.tripped = self.diverged = self.glitch = False
+        self.ceiling = math.nan
+        self.held = self.glitches = 0
+        self.arming = self.config.glitch_hold
         self.law.reset()
 
     def clear_trip(self) -> None:
         """Clear the force-limit trip and the divergence latch (the drive may run again)."""
         self.tripped = self.diverged = False
 
+    def rearm(self) -> None:
+        """Accept the next ``glitch_hold`` readings as they are (see the vectorised form)."""
+        self.arming = self.config.glitch_hold
+        self.held = 0
+
     def update(self, force_command: float, force: float, angle: float) -> float:
         cfg = self.config
         h = cfg.control_period
-        if not (_isfinite(force) and _isfinite(angle)):
+        finite_force = _isfinite(force)
+        if not (finite_force and _isfinite(angle)):
             # A broken reading: latch, and tick on the last finite values (state stays finite).
             self.diverged = True
             if not _isfinite(angle):
                 angle = self.last_angle
-            if not _isfinite(force):
+            if not finite_force:
                 force = force_command - self.error
+        # Plausibility (as the vectorised reference; a nan ceiling compares False).
+        self.glitch = False
+        if finite_force:
+            held = self.held
+            if (force > self.ceiling + cfg.force_rate_bound * (held + 1)
+                    and held < cfg.glitch_hold and not self.arming):
+                self.glitch = True
+                self.glitches += 1
+                self.held = held + 1
+                force = self.accepted
+            else:
+                self.held = 0
+                self.accepted = force
+                if not force <= self.ceiling:
+                    self.ceiling = force
+                if self.arming:
+                    self.arming -= 1
         self.speed += self._a_velocity * ((angle - self.last_angle) / h - self.speed)
         self.last_angle = angle
         error = force_command - force

@@ -172,6 +172,8 @@ class CycleResult:
     # "non-finite reading" (STOP_REASONS); "" if it did not
     recovery: str = ""  # what brought the plant back to a safe open state after a failure
     faults: tuple[str, ...] = ()  # fault events (starts, ends) during this cycle
+    glitches: int = 0  # load-cell readings held over as implausible (ControllerConfig.
+    # force_rate_bound): the controller and the metrics used the last accepted one
 
     @property
     def cost(self) -> float:
@@ -191,6 +193,7 @@ class CycleResult:
             reached_band=bool(metrics.reached_band[index]),
             tripped=bool(metrics.tripped[index]), failed=failed or stopped,
             start_time=start_time, duration=duration, stopped=stopped,
+            glitches=int(metrics.glitches[index]),
         )
 
 

@@ -140,8 +140,11 @@ def _max_ticks(cycle: GripCycle, config: ControllerConfig) -> int:
     return int(math.ceil(cycle.max_duration / config.control_period))
 
 
-def _default_controller(motor: MotorParams, drive: DriveParams) -> ControllerConfig:
-    return ControllerConfig.for_plant(motor, drive)  # servo gains from the motor, ±V the drive's
+def _default_controller(motor: MotorParams, drive: DriveParams,
+                        objects: tuple[ObjectParams, ...] = ()) -> ControllerConfig:
+    # Servo gains from the motor, ±V the drive's, the load-cell plausibility bound from the
+    # jaw speed and the objects (at least the built-ins: a per-simulation object is one).
+    return ControllerConfig.for_plant(motor, drive, objects=objects)
 
 
 def _supervisor(*, finished: bool, error: str) -> str:
@@ -263,10 +266,10 @@ def run_sequential(params: Params, *, start: StartState,
     control periods (not ``mjcb_control``). The cycle runs until it is done.
     ``trace``, if given, receives every tick's (force N, angle rad, voltage V).
     """
-    model = load_model(SceneConfig.make(object=object, motor="native",
-                                        motor_params=motor_params, drive=drive, sim=sim,
-                                        userdata=start.userdata))
-    config = controller or _default_controller(motor_params, drive)
+    scene = SceneConfig.make(object=object, motor="native", motor_params=motor_params,
+                             drive=drive, sim=sim, userdata=start.userdata)
+    model = load_model(scene)
+    config = controller or _default_controller(motor_params, drive, (scene.object,))
     layout = _Layout(model, config)
     data = mujoco.MjData(model)
     mujoco.mj_setState(model, data, np.asarray(start.physics, dtype=float), STATE)
@@ -276,6 +279,7 @@ def run_sequential(params: Params, *, start: StartState,
     noise = None if sensors.is_ideal else Sensors(model=sensors, period=config.control_period,
                                                   n=1, rng=rng)
     start.apply(control, data.sensordata[layout.angle])
+    control.rearm()  # as BatchEvaluator: the object may differ from the start state's
     control.set_params(params.as_tuple())
     runner.start()
     warnings_before = _warning_counts(_warning_array(data))
@@ -417,7 +421,8 @@ class BatchEvaluator:
         self.threads = threads
         self.sensors = sensors
         self.rng = rng
-        self.controller_config = controller or _default_controller(motor_params, drive)
+        self.controller_config = controller or _default_controller(motor_params, drive,
+                                                                   (self.scene.object,))
         self.law = law
         self.parameters = law.parameters
         plant = Plant(self.scene)  # never entered: the compiled model and its geometry
@@ -563,6 +568,7 @@ class BatchEvaluator:
             ) from err
         values = np.array([p.as_tuple() for p in params])
         self.start.apply(controller, lanes.angle)
+        controller.rearm()  # each simulation's object may differ from the start state's
         controller.set_params(values)
         lanes.runner.start()
         for flags in (lanes.finished, lanes.captured, lanes.errored):

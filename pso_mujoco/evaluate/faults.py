@@ -47,6 +47,7 @@ remove     object      the object is removed: the contact bits of its geoms are
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -63,6 +64,7 @@ __all__ = [
     "FaultEvent",
     "FaultInjector",
     "check_faults",
+    "objects_seen",
 ]
 
 #: kind -> (target, unit of size or None when the kind takes no size).
@@ -232,6 +234,13 @@ def check_faults(faults: Sequence[Fault], *, object: ObjectParams,
         if fault.kind == "sag" and fault.size >= supply_voltage:
             raise ValueError(f"fault {fault.spec!r}: a sag of {fault.size:g} V must be below "
                              f"the {supply_voltage:g} V supply")
+
+
+def objects_seen(object: ObjectParams, faults: Sequence[Fault] = ()) -> tuple[ObjectParams, ...]:
+    """``object`` and the object as each stiffness fault leaves it: what the load cell can
+    meet in a run (for :func:`~pso_mujoco.control.laws.plant_force_rise_bound`)."""
+    return (object,) + tuple(dataclasses.replace(object, stiffness=fault.size)
+                             for fault in faults if fault.kind == "stiffness")
 
 
 @dataclass

@@ -92,6 +92,8 @@ typedef struct {
   double kp;                /* V/rad */
   double kd;                /* V s/rad */
   double force_limit;       /* N */
+  double force_rate_bound;  /* N per tick: a faster rise over the ceiling is a glitch */
+  double glitch_hold;       /* readings held over at most in a row */
   double a_velocity;        /* encoder speed low-pass coefficient (Python's math.exp) */
   double gear;              /* rad/m */
   double form;              /* PSO_FORM_INDIRECT or PSO_FORM_DIRECT */
@@ -118,6 +120,12 @@ typedef struct {
   double last_angle;
   double error;
   double voltage;
+  double accepted;          /* N, the last accepted load-cell reading */
+  double ceiling;           /* N, the highest accepted since reset (nan: none yet) */
+  double held;              /* readings held over in a row */
+  double glitch;            /* 1: this tick's reading was held over */
+  double glitches;          /* readings held over since reset */
+  double arming;            /* readings still accepted unchecked (after reset or rearm) */
   double active;            /* law state: indirect */
   double anchor;
   double offset;
@@ -137,6 +145,7 @@ typedef struct {
   double force_ticks;
   double bangbang_ticks;
   double reached;
+  double cycle_glitches;    /* readings held over in the cycle */
   double trace_lo;          /* trace: the rows' address, low and high 32 bits */
   double trace_hi;
   double trace_capacity;    /* rows; 0: no trace */
@@ -208,14 +217,37 @@ static double law_update(pso_state* s, double error, double angle, int band) {
 /* The envelope (laws.py, ScalarHybridForceController.update): one tick, voltage out. */
 static double controller_update(pso_state* s, double command, double force, double angle) {
   const double h = s->period;
-  if (!(isfinite(force) && isfinite(angle))) {
+  const int finite_force = isfinite(force);
+  if (!(finite_force && isfinite(angle))) {
     /* A broken reading: latch, and tick on the last finite values. */
     s->diverged = 1.0;
     if (!isfinite(angle)) {
       angle = s->last_angle;
     }
-    if (!isfinite(force)) {
+    if (!finite_force) {
       force = command - s->error;
+    }
+  }
+  /* Plausibility: a finite reading too far above the ceiling is held over (a nan ceiling,
+   * nothing accepted yet, compares false: the reading is accepted). */
+  s->glitch = 0.0;
+  if (finite_force) {
+    const double held = s->held;
+    if (force > s->ceiling + s->force_rate_bound * (held + 1.0) && held < s->glitch_hold &&
+        s->arming == 0.0) {
+      s->glitch = 1.0;
+      s->glitches += 1.0;
+      s->held = held + 1.0;
+      force = s->accepted;
+    } else {
+      s->held = 0.0;
+      s->accepted = force;
+      if (!(force <= s->ceiling)) {
+        s->ceiling = force;
+      }
+      if (s->arming != 0.0) {
+        s->arming -= 1.0;
+      }
     }
   }
   s->speed += s->a_velocity * ((angle - s->last_angle) / h - s->speed);
@@ -336,7 +368,12 @@ static double runner_tick(pso_state* s, double force, double angle, int vector) 
   const double h = s->period;
   const double voltage = controller_update(s, s->command, force, angle);
   const double phase = s->phase;
-  const double error = s->command - force;
+  double error;
+  if (s->glitch != 0.0) { /* a reading held over: the cycle sees what the controller used */
+    s->cycle_glitches += 1.0;
+    force = s->accepted;
+  }
+  error = s->command - force;
   s->phase_time += h;
   if (vector) {
     s->peak = vector_max(s->peak, force);

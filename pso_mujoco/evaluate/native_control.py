@@ -20,8 +20,8 @@ while ``userdata[0]`` holds :data:`TAG`.
 
 **What it covers.** The paper's :class:`~pso_mujoco.control.Impedance` law (indirect and
 direct), with or without bang-bang, any :class:`~pso_mujoco.control.ControllerConfig` and
-:class:`~pso_mujoco.control.cycle.GripCycle` (force limit, travel guards, retreat), ideal
-sensors, no faults. :func:`coverage` says why anything else (a user's
+:class:`~pso_mujoco.control.cycle.GripCycle` (force limit, load-cell plausibility, travel
+guards, retreat), ideal sensors, no faults. :func:`coverage` says why anything else (a user's
 :class:`~pso_mujoco.control.ControlLaw`, realistic sensors, whose noise comes from a
 numpy Generator, fault injection) runs on the Python path; the evaluators choose it
 automatically and say so (``evaluator.control_code``, ``evaluator.control_code_reason``).
@@ -253,7 +253,8 @@ def configuration(controller: ScalarHybridForceController | HybridForceControlle
         "period": cfg.control_period, "supply": cfg.supply_voltage,
         "error_upper": cfg.error_upper, "error_lower": cfg.error_lower,
         "bang_bang": float(cfg.bang_bang), "kp": cfg.kp, "kd": cfg.kd,
-        "force_limit": cfg.force_limit, "a_velocity": controller._a_velocity,
+        "force_limit": cfg.force_limit, "force_rate_bound": cfg.force_rate_bound,
+        "glitch_hold": float(cfg.glitch_hold), "a_velocity": controller._a_velocity,
         "gear": controller.gear, "form": _FORMS[law.form],
         "a_error": _smoothing(law.error_cutoff, cfg.control_period),
         "force_command": cycle.force_command, "open_position": cycle.open_position,
@@ -269,13 +270,17 @@ _CONTROLLER = (("force_mode", "force_mode", bool), ("position_target", "position
                ("in_band", "in_band", bool), ("tripped", "tripped", bool),
                ("diverged", "diverged", bool), ("speed", "speed", float),
                ("last_angle", "last_angle", float), ("error", "error", float),
-               ("voltage", "voltage", float))
+               ("voltage", "voltage", float), ("accepted", "accepted", float),
+               ("ceiling", "ceiling", float), ("held", "held", int),
+               ("glitch", "glitch", bool), ("glitches", "glitches", int),
+               ("arming", "arming", int))
 _RUNNER = (("phase", "phase", int), ("phase_time", "phase_time", float),
            ("command", "command", float), ("stop", "stop", int),
            ("retreating", "_retreating", bool), ("ise", "_ise", float),
            ("close_ise", "_close_ise", float), ("peak", "_peak", float),
            ("max_error", "_max_error", float), ("force_ticks", "_force_ticks", int),
-           ("bangbang_ticks", "_bangbang_ticks", int), ("reached", "_reached", bool))
+           ("bangbang_ticks", "_bangbang_ticks", int), ("reached", "_reached", bool),
+           ("cycle_glitches", "_glitches", int))
 _INDIRECT = (("active", "active", bool), ("anchor", "anchor", float),
              ("offset", "offset", float), ("offset_rate", "offset_rate", float))
 _DIRECT = (("law_error", "error", float), ("law_error_rate", "error_rate", float),
@@ -365,6 +370,12 @@ class NativeController:
     last_angle = _Field("last_angle", float)
     error = _Field("error", float)
     voltage = _Field("voltage", float)
+    accepted = _Field("accepted", float)
+    ceiling = _Field("ceiling", float)
+    held = _Field("held", int)
+    glitch = _Field("glitch", bool)
+    glitches = _Field("glitches", int)
+    arming = _Field("arming", int)
 
     def set_params(self, values) -> None:
         if not self._live():
@@ -380,6 +391,8 @@ class NativeController:
         ud = self._ud
         ud[SLOT["last_angle"]] = float(angle)
         ud[_RESET_SLOTS] = 0.0
+        ud[SLOT["ceiling"]] = np.nan
+        ud[SLOT["arming"]] = float(self.config.glitch_hold)
 
     def clear_trip(self) -> None:
         if not self._live():
@@ -387,16 +400,24 @@ class NativeController:
             return
         self._ud[_TRIP_SLOTS] = 0.0
 
+    def rearm(self) -> None:
+        if not self._live():
+            self._python.rearm()
+            return
+        self._ud[SLOT["held"]] = 0.0
+        self._ud[SLOT["arming"]] = float(self.config.glitch_hold)
+
 
 _PARAM_SLOTS = _slots("mass", "damping", "stiffness")
-#: ScalarHybridForceController.reset: speed, error, voltage 0; the flags and the law's state.
-_RESET_SLOTS = _slots("speed", "error", "voltage", "in_band", "tripped", "diverged", "active",
-                      "anchor", "offset", "offset_rate", "law_error", "law_error_rate",
-                      "law_error_accel")
+#: ScalarHybridForceController.reset: speed, error, voltage 0; the flags, the plausibility
+#: check's state (its ceiling nan and arming glitch_hold, written apart) and the law's.
+_RESET_SLOTS = _slots("speed", "error", "voltage", "in_band", "tripped", "diverged", "accepted",
+                      "held", "glitch", "glitches", "active", "anchor", "offset", "offset_rate",
+                      "law_error", "law_error_rate", "law_error_accel")
 _TRIP_SLOTS = _slots("tripped", "diverged")
 #: ScalarGripCycleRunner._clear: the metrics.
 _CLEAR_SLOTS = _slots("ise", "close_ise", "peak", "max_error", "force_ticks", "bangbang_ticks",
-                      "reached")
+                      "reached", "cycle_glitches")
 
 
 class NativeRunner:
@@ -451,7 +472,8 @@ class NativeRunner:
             bangbang_fraction=np.array([float(ud[SLOT["bangbang_ticks"]]) / ticks]),
             reached_band=np.array([bool(ud[SLOT["reached"]])]),
             tripped=np.array([bool(ud[SLOT["tripped"]])]),
-            stop=np.array([int(ud[SLOT["stop"]])], dtype=np.int8))
+            stop=np.array([int(ud[SLOT["stop"]])], dtype=np.int8),
+            glitches=np.array([int(ud[SLOT["cycle_glitches"]])], dtype=np.int64))
 
 
 _START_SLOTS = _slots("phase", "phase_time", "stop", "retreating", "force_mode", "command")
@@ -607,7 +629,7 @@ SWARM_CHUNK_TICKS = 20
 
 _METRIC_SLOTS = _slots("ise", "close_ise", "peak", "max_error", "force_ticks",
                        "bangbang_ticks", "reached", "tripped", "stop", "end_tick", "end_finite",
-                       "end_warned", "unfinished")
+                       "end_warned", "unfinished", "cycle_glitches")
 
 
 def run_swarm(evaluator, lanes, params) -> list:
@@ -671,12 +693,12 @@ def run_swarm(evaluator, lanes, params) -> list:
         ud[:, 0] = 0.0
     values = ud[:, _METRIC_SLOTS].T.copy()
     (ise, close_ise, peak, max_error, force_ticks, bangbang_ticks, reached, tripped, stop,
-     end_tick, finite, warned, unfinished) = values
+     end_tick, finite, warned, unfinished, glitches) = values
     metrics = CycleMetrics(ise=ise, close_ise=close_ise, peak_force=peak,
                            max_abs_error=max_error,
                            bangbang_fraction=bangbang_ticks / np.maximum(force_ticks, 1.0),
                            reached_band=reached != 0.0, tripped=tripped != 0.0,
-                           stop=stop.astype(np.int8))
+                           stop=stop.astype(np.int8), glitches=glitches.astype(np.int64))
     period = config.control_period
     results = []
     for i, item in enumerate(params):

@@ -52,7 +52,7 @@ from pso_mujoco.control.types import (
     cycle_failure,
 )
 from pso_mujoco.evaluate import native_control
-from pso_mujoco.evaluate.faults import FaultInjector
+from pso_mujoco.evaluate.faults import FaultInjector, objects_seen
 from pso_mujoco.model import callbacks
 from pso_mujoco.model.params import JAW_END_MARGIN, ObjectParams
 from pso_mujoco.model.plant import NAMES, Plant
@@ -211,9 +211,12 @@ class InStepEvaluator:
             raise ValueError(f"check_every must be finite and > 0 (s), got {check_every!r}")
         self.plant = plant
         self.cycle = guarded_cycle(cycle, plant) if guard else cycle
-        # Servo gains from the plant's motor, ±V from its drive (ControllerConfig.for_plant).
-        config = controller or ControllerConfig.for_plant(plant.config.motor_params,
-                                                          plant.config.drive)
+        # Servo gains from the plant's motor, ±V from its drive, the load-cell plausibility
+        # bound from its jaw speed and the objects it can meet (ControllerConfig.for_plant).
+        config = controller or ControllerConfig.for_plant(
+            plant.config.motor_params, plant.config.drive,
+            objects=objects_seen(plant.config.object, faults.faults
+                                 if isinstance(faults, FaultInjector) else ()))
         self.controller_config = config
         self.controller = ScalarHybridForceController(config=config, gear=plant.gear, law=law)
         self.parameters = self.controller.parameters
@@ -265,8 +268,10 @@ class InStepEvaluator:
         return [self.run_cycle(item) for item in params]
 
     def set_object(self, obj: ObjectParams) -> None:
-        """Swap in another spring object now (:meth:`Plant.swap_object`)."""
+        """Swap in another spring object now (:meth:`Plant.swap_object`); the load cell's
+        next readings, which step with the stiffness, are accepted as they are (rearm)."""
         self.plant.swap_object(obj)
+        self.controller.rearm()
 
     def record(self, capacity: int | None) -> Trace | None:
         """Record every control tick of the following cycles (None: stop)."""

@@ -27,6 +27,7 @@ from pso_mujoco.control import (
     ControllerConfig,
     Impedance,
     ScalarHybridForceController,
+    force_rise_bound,
     inner_loop_gains,
 )
 from pso_mujoco.control.cycle import GripCycle, ScalarGripCycleRunner
@@ -46,6 +47,7 @@ from pso_mujoco.model.paper_plant import (
     paper_equivalent_motor,
 )
 from pso_mujoco.model.params import (
+    OBJECTS,
     TABLE_I,
     MotorParams,
     ObjectParams,
@@ -77,13 +79,21 @@ def paper_controller_config(*, bang_bang: bool = True, motor: MotorParams = TABL
 
     The position servo (used to open, and by the indirect form) gets the project's
     60 rad/s, ζ 0.8 placement (:func:`~pso_mujoco.control.inner_loop_gains`) on this
-    plant's K0 = Km/(B R + Kb) and τ = (J R + B L)/(B R + Kb). ``options`` are
-    further :class:`~pso_mujoco.control.ControllerConfig` fields.
+    plant's K0 = Km/(B R + Kb) and τ = (J R + B L)/(B R + Kb). The load-cell plausibility
+    bound is this plant's: F = K1 θ rises at most K1 ω_max per second, ω_max the free speed
+    (0.6 rad/s at 3 V), for the stiffest spring object K1 can become (5000 N/rad), with no
+    pad: 2 × 5000 × 0.6 × 1 ms = 6 N per tick. ``options`` are further
+    :class:`~pso_mujoco.control.ControllerConfig` fields.
     """
     model_motor = paper_equivalent_motor(motor) if paper_denominator else motor
     kp, kd = inner_loop_gains(motor=model_motor)
     settings = dict(bang_bang=bang_bang, kp=kp, kd=kd, supply_voltage=PAPER_SUPPLY_VOLTAGE)
     settings.update(options)
+    if settings.get("force_rate_bound") is None:
+        speed = model_motor.no_load_speed(settings["supply_voltage"])  # rad/s, gear 1
+        period = settings.get("control_period", ControllerConfig.control_period)
+        stiffest = max(obj.stiffness for obj in OBJECTS.values() if obj.kind == "spring")
+        settings["force_rate_bound"] = force_rise_bound(stiffest, 0.0, speed, period)
     return ControllerConfig(**settings)
 
 
@@ -146,6 +156,7 @@ class PaperEvaluator:
         """K1 becomes the spring object's stiffness, now (the rotor's state carries on)."""
         check_swap(obj, obj, what="set_object")
         self.plant.set_stiffness(obj.stiffness)
+        self.controller.rearm()  # the force steps with K1: accepted as it is
 
     def run_cycles(self, params: Sequence[Params]) -> list[CycleResult]:
         """The cycles one after another, on the running plant."""

@@ -21,9 +21,10 @@ from pso_mujoco.control.laws import (
     ControllerConfig,
     Impedance,
     ScalarHybridForceController,
+    force_rise_bound,
 )
 from pso_mujoco.control.types import CycleResult, Recovery, Trace, cycle_failure
-from pso_mujoco.model.params import ObjectParams
+from pso_mujoco.model.params import OBJECTS, ObjectParams
 from pso_mujoco.studies.measure import speed_limited_floor
 
 __all__ = ["ToyRig"]
@@ -38,8 +39,14 @@ class ToyRig:
 
     def __init__(self, *, stiffness: float = 1000.0, law: ControlLaw = Impedance(),
                  bang_bang: bool = True) -> None:
+        # The load-cell plausibility bound of this plant: F rises at most K·K0·V per second,
+        # for the stiffest object it can be given (no pad).
+        stiffest = max([float(stiffness)] + [obj.stiffness for obj in OBJECTS.values()
+                                             if obj.kind == "spring"])
+        bound = force_rise_bound(stiffest, 0.0, self.K0 * self.SUPPLY,
+                                 ControllerConfig.control_period)
         self.controller_config = ControllerConfig(supply_voltage=self.SUPPLY, kp=30.0, kd=0.0,
-                                                  bang_bang=bang_bang)
+                                                  bang_bang=bang_bang, force_rate_bound=bound)
         self.cycle = GripCycle(open_position=0.0)
         self.controller = ScalarHybridForceController(config=self.controller_config, gear=1.0,
                                                       law=law)
@@ -62,6 +69,7 @@ class ToyRig:
 
     def set_object(self, obj: ObjectParams) -> None:
         self.stiffness = obj.stiffness
+        self.controller.rearm()  # the force steps with K: accepted as it is
 
     def record(self, capacity: int | None) -> Trace | None:
         self._trace = None if capacity is None else Trace(capacity)
