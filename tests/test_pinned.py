@@ -8,7 +8,8 @@ fixed and pure-impedance baselines with a fault), every iteration's costs, and t
 reproduction's learning and adaptation records on both plants. Wall-clock fields are
 left out, and so is the settle time, whose two definitions were made one on purpose
 (README, "Settle time"). Regenerate only for a change that is meant to change
-behaviour, and say so in its commit.
+behaviour (``python tests/test_pinned.py`` rewrites the file), diff it, and say so in its
+commit.
 """
 
 from __future__ import annotations
@@ -91,3 +92,10 @@ def test_job_summary_is_pinned(name, expected):
 
 def test_reproduction_records_are_pinned(expected):
     assert reproduction_pins() == expected["reproduction"]
+
+
+if __name__ == "__main__":  # regenerate the pins (a change meant to change behaviour only)
+    pins = {name: pinned(options) for name, options in CONFIGS.items()}
+    pins["reproduction"] = reproduction_pins()
+    with open(DATA, "w") as handle:
+        json.dump(pins, handle, indent=1)
