@@ -151,6 +151,18 @@ VARIANTS = (
     Variant(name="heating", plant="examples/realism/heating.toml", objects=("soft", "nominal"),
             description="motor heating, one thermal node (6.6 K/W, 22 J/K, copper's "
                         "0.393 %/K): the winding's resistance rises with its temperature"),
+    Variant(name="screw friction", plant="examples/realism/screw_friction.toml",
+            objects=("soft", "nominal"),
+            description="a sliding nut on the paper's steep screw (μ 0.15, 30° flanks, 12 mm: "
+                        "η_f 72 %, η_b 74 %, back-drivable) with a 2 N breakaway"),
+    Variant(name="self-locking screw", plant="examples/realism/self_locking.toml",
+            objects=("soft", "nominal"),
+            description="a Tr12x3 screw (3 mm lead, μ 0.15: η_f 36 %, η_b −70 %): it holds "
+                        "with the drive cut, but Table I's motor drives the jaw through it at "
+                        "2.8 mm/s (of 46.6)"),
+    Variant(name="backlash", plant="examples/realism/backlash.toml",
+            objects=("soft", "nominal"),
+            description="0.2 mm of backlash between nut and carriage"),
     Variant(name="viscoelastic", plant="", objects=("gel",), baseline=("nominal",),
             description="the gel (standard linear solid: 1000 N/m at first touch, like "
                         "nominal, relaxing to 500 N/m with τ 0.5 s) on the paper's plant, "
