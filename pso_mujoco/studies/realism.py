@@ -308,6 +308,33 @@ def markdown(study: RealismStudy, records: list[dict], *, command: str) -> str:
                 f"{ratio} | {_cell([x['final_settle_s'] for x in m])} | "
                 f"{_cell([x['learning_peak_N'] for x in m])} | "
                 f"{sum(x['trips'] for x in m)} | {_cell([x['winding_C'] for x in m])} |")
+    lines += ["", "## What each does, from the numbers", ""]
+    for variant in study.variants:
+        parts = []
+        for obj, base in zip(variant.objects, variant.baseline, strict=True):
+            runs, paper = by.get((variant.name, obj), {}), by.get(("paper", base), {})
+            pairs = [s for s in sorted(runs) if s in paper]
+            if not pairs:
+                continue
+
+            def median(key: str, table: dict, seeds=pairs) -> float:
+                return _stats([table[s][key] for s in seeds])[0]
+
+            ratio = _stats([runs[s]["final_ise"] / paper[s]["final_ise"] for s in pairs])[0]
+            where = obj if obj == base else f"{obj} (against {base})"
+            text = (f"on {where} the tuned ISE is ×{_num(ratio)} the paper plant's, settle "
+                    f"{_num(median('final_settle_s', runs))} s against "
+                    f"{_num(median('final_settle_s', paper))} s, learning peak "
+                    f"{_num(median('learning_peak_N', runs))} N against "
+                    f"{_num(median('learning_peak_N', paper))} N")
+            trips = sum(runs[s]["trips"] for s in pairs)
+            if trips:
+                text += f", {trips} force-limit trips in learning"
+            winding = median("winding_C", runs)
+            if not math.isnan(winding):
+                text += f", the winding at {_num(winding)} °C after the measured cycle"
+            parts.append(text)
+        lines.append(f"- **{variant.name}**: " + "; ".join(parts) + ".")
     lines += ["", "## The variants", ""]
     for variant in (study.paper, *study.variants):
         where = f"`{variant.plant}`" if variant.plant else "no plant file"
