@@ -37,6 +37,7 @@ from pso_mujoco.evaluate.native_control import CONTROL_CODES
 from pso_mujoco.evaluate.online import InStepEvaluator
 from pso_mujoco.evaluate.protocol import MODES, Evaluator
 from pso_mujoco.model.params import (
+    IDEAL_SCREW,
     LOAD_CELL_RATING_N,
     MOTOR_BACKENDS,
     MOTOR_CODES,
@@ -506,10 +507,26 @@ def summary(result: JobResult, *, video: str | None, figure: str,
 
 
 def _plant_summary(spec: PlantSpec) -> dict:
-    """The summary's ``plant`` (only with a plant): its file, step and servo gains."""
+    """The summary's ``plant`` (only with a plant): its file, step, servo gains and the
+    hardware realism it turns on (null where off)."""
     servo = ControllerConfig.for_plant(spec.motor, spec.drive)
+    screw = None
+    if spec.screw != IDEAL_SCREW:
+        screw = {"coulomb_friction_N": spec.screw.coulomb_friction,
+                 "viscous_friction_N_s_per_m": spec.screw.viscous_friction,
+                 "forward_efficiency": spec.screw.forward_efficiency,
+                 "back_efficiency": spec.screw.back_efficiency,
+                 "self_locking": spec.screw.self_locking, "backlash_m": spec.screw.backlash}
+    thermal = None if spec.thermal is None else {
+        "thermal_resistance_K_per_W": spec.thermal.thermal_resistance,
+        "thermal_capacitance_J_per_K": spec.thermal.thermal_capacitance,
+        "temperature_coefficient_per_K": spec.thermal.temperature_coefficient,
+        "ambient_temperature_C": spec.thermal.ambient_temperature}
     return {"file": spec.source or None, "timestep_s": spec.sim.timestep,
-            "servo_kp_V_per_rad": servo.kp, "servo_kd_V_s_per_rad": servo.kd}
+            "servo_kp_V_per_rad": servo.kp, "servo_kd_V_s_per_rad": servo.kd,
+            "current_limit_A": None if spec.current_limit is None
+            else spec.current_limit.current,
+            "thermal": thermal, "screw": screw}
 
 
 def _finite_or_none(value: float) -> float | None:

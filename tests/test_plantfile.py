@@ -352,7 +352,8 @@ def test_gearmotor_tunes_and_grips_end_to_end(tmp_path, capsys):
     spec = load_plant(GEARMOTOR)
     assert data["plant"] == {"file": GEARMOTOR, "timestep_s": spec.sim.timestep,
                              "servo_kp_V_per_rad": servo_gains(spec.motor)[0],
-                             "servo_kd_V_s_per_rad": servo_gains(spec.motor)[1]}
+                             "servo_kd_V_s_per_rad": servo_gains(spec.motor)[1],
+                             "current_limit_A": None, "thermal": None, "screw": None}
     assert data["learning"]["force_limit_trips"] == 0
     assert all(math.isfinite(v) for v in data["best_ise_per_iteration"])
     final = data["final"]
@@ -375,3 +376,29 @@ def test_the_plant_file_and_the_fit_import_no_mujoco():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True, cwd=ROOT)
     assert done.stdout.strip() == "[]"
+
+
+def test_the_summary_says_which_hardware_realism_the_plant_turns_on(tmp_path, capsys):
+    realism = os.path.join(ROOT, "examples", "realism")
+    plant = tmp_path / "all.toml"
+    heating = open(os.path.join(realism, "heating.toml")).read()
+    plant.write_text(heating.replace('supply_voltage = "24 V"               # README, "Design '
+                                     'choices"',
+                                     'supply_voltage = "24 V"\ncurrent_limit = "5 A"')
+                     + '\n[screw]\nfriction_coefficient = 0.15\nmean_diameter = "12 mm"\n'
+                       'backlash = "0.2 mm"\n')
+    code = main(["--plant", str(plant), "--object", "nominal", "--iterations", "1",
+                 "--particles", "2", "--no-video", "--out", str(tmp_path)])
+    assert code == 0, capsys.readouterr().err
+    with open(tmp_path / "nominal.json") as handle:
+        summary = json.load(handle)["plant"]
+    spec = load_plant(plant)
+    assert summary["current_limit_A"] == 5.0
+    assert summary["thermal"] == {"thermal_resistance_K_per_W": 6.6,
+                                  "thermal_capacitance_J_per_K": 22.0,
+                                  "temperature_coefficient_per_K": 0.00393,
+                                  "ambient_temperature_C": 25.0}
+    assert summary["screw"] == {"coulomb_friction_N": 0.0, "viscous_friction_N_s_per_m": 0.0,
+                                "forward_efficiency": spec.screw.forward_efficiency,
+                                "back_efficiency": spec.screw.back_efficiency,
+                                "self_locking": False, "backlash_m": 0.0002}
