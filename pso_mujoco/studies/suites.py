@@ -124,9 +124,8 @@ def benchmark_markdown(result, *, command: str) -> str:
         f"- **Budget (reduced)**: every tuned run is {BENCH_PARTICLES} candidates × "
         f"{BENCH_ITERATIONS} iterations online (one running plant), plus the re-run of the "
         f"best from the second iteration: {cycles_budget} learning grip cycles, against the "
-        f"paper's 24 × 12 = 288 + 11. Cut to fit about 25 minutes on 2 cores; the curves are "
-        f"still falling at the end for some tuners, so \"> {cycles_budget}\" below means "
-        "\"not within this budget\", not \"never\".",
+        f"paper's 24 × 12 = 288 + 11, cut to fit the time on 2 cores; \"> {cycles_budget}\" "
+        "below means \"not within this budget\", not \"never\".",
         f"- Tuners: {len(BENCH_SEEDS)} seeds each; controllers: {len(CONTROLLER_SEEDS)} seeds "
         "(the same seed is the same plant: paired). Ideal sensors, no faults, the hybrid "
         "controller unless said.",
@@ -183,7 +182,10 @@ def benchmark_markdown(result, *, command: str) -> str:
         scores.sort()
         wins.append((obj, scores))
     lines += ["", "## Which tuner wins where", ""]
-    lines += _verdicts(wins, cycles_by, final_by, refs, cycles_budget, peaks, walls, halves)
+    trips = sum(int(r["metrics"]["trips"]) for r in _select(records, controller="hybrid",
+                                                             **learn))
+    lines += _verdicts(wins, cycles_by, final_by, refs, cycles_budget, peaks, walls, halves,
+                       trips)
     lines += ["", "## Controllers: hold ISE against the speed-limited floor", "",
               f"Final hold ISE / e0³/(3 K v_max), median (IQR) over {len(CONTROLLER_SEEDS)} "
               f"seeds; the tuned ones by PSO at the budget above, fixed with the nominal "
@@ -211,10 +213,8 @@ def benchmark_markdown(result, *, command: str) -> str:
         f"{name} {num(span[name][0])}–{num(span[name][1])}" for name in order)
         + f". The time-optimal reference (given settings, no tuning) stays within "
         f"{num(span['time-optimal'][1] - 1.0, 2)} of the floor on every object: the floor "
-        "is reachable, and what a controller loses against it is its own. At this budget the "
-        "PI law (two gains) comes closer to the floor than the hybrid's impedance (three "
-        "parameters) under the same PSO; without the bang-bang envelope the tuned "
-        "impedance is furthest from it (it closes the jaw itself, not at full voltage).",
+        "is reachable, and what a controller loses against it is its own. "
+        + _controller_verdict(span),
         "", *_CONTROLLER_NOTES, "", "## Figures", "",
               "![learning curves per tuner, in grip cycles](benchmark_learning.png)", "",
               "![ISE against the floor per controller and object](benchmark_floor.png)", "",
@@ -225,6 +225,25 @@ def benchmark_markdown(result, *, command: str) -> str:
               "`--report-only` rebuilds this page from them without simulating. The table of "
               "every run is `studies/benchmark/results.csv`."]
     return "\n".join(lines) + "\n"
+
+
+def _controller_verdict(span: dict) -> str:
+    """What the worst-object medians say about the tuned laws (PI, the hybrid's impedance,
+    the impedance without bang-bang), read from them."""
+    worst = {name: span[name][1] for name in ("pi", "hybrid", "impedance") if name in span}
+    if len(worst) < 3:
+        return ""
+    closer, other = ("pi", "hybrid") if worst["pi"] < worst["hybrid"] else ("hybrid", "pi")
+    names = {"pi": "the PI law (two gains)", "hybrid": "the hybrid's impedance (three "
+             "parameters)"}
+    text = (f"At this budget {names[closer]} comes closer to the floor on its worst object "
+            f"({num(worst[closer])}× against {num(worst[other])}×) than {names[other]} under "
+            "the same PSO")
+    furthest = max(worst, key=worst.get)
+    if furthest == "impedance":
+        text += ("; without the bang-bang envelope the tuned impedance is furthest from it "
+                 "(it closes the jaw itself, not at full voltage)")
+    return text + "."
 
 
 def _sessions(result) -> str:
@@ -256,8 +275,8 @@ _CONTROLLER_NOTES = [
 ]
 
 
-def _verdicts(wins, cycles_by, final_by, refs, budget: int, peaks, walls, halves
-              ) -> list[str]:
+def _verdicts(wins, cycles_by, final_by, refs, budget: int, peaks, walls, halves,
+              trips: int) -> list[str]:
     """Who won where, by how much and whether the pairs say it is real; then why, with the
     numbers that point to it."""
     out, significant = [], []
@@ -294,30 +313,44 @@ def _verdicts(wins, cycles_by, final_by, refs, budget: int, peaks, walls, halves
         "objects won) flies every particle toward the global best at up to half the box per "
         "iteration and clips it onto the wall it overshoots, so the swarm collects against "
         f"the walls. TPE ({won['tpe']} won) spends its first 10 trials at random "
-        f"(`n_startup_trials`, about 2 of the {BENCH_ITERATIONS} iterations here) and then "
+        f"(`n_startup_trials`, {10 / BENCH_PARTICLES:.2g} of the {BENCH_ITERATIONS} "
+        "iterations here) and then "
         "samples where its good trials are dense, which also collects against the walls"
         + (": it is the winner or the runner-up on every object." if everywhere else "."))
     out.append(
         f"- **Random search is the floor** every tuner must beat: in the last two on "
         f"{last['random']} of {len(wins)} objects. **DE** (last two on {last['de']}) "
-        f"builds its trials from differences of a population of only {BENCH_PARTICLES} "
-        f"random points, so in {BENCH_ITERATIONS} generations it barely contracts; **CMA-ES** "
-        f"(last two on {last['cma']}) starts in the middle half of the box with step 0.25 of "
-        f"it, and {BENCH_PARTICLES} samples per generation (below its default 7 in 3-D) adapt "
-        "its step and covariance toward the walls slowly.")
+        f"builds its trials from differences of a population of {BENCH_PARTICLES} points "
+        f"that start at random, over {BENCH_ITERATIONS} generations; **CMA-ES** (last two on "
+        f"{last['cma']}) starts in the middle half of the box with step 0.25 of it, "
+        f"{BENCH_PARTICLES} samples per generation ("
+        + ("below" if BENCH_PARTICLES < 7 else "at least") + " its default 7 in 3-D), and "
+        "adapts its step and covariance toward the walls from there.")
+    cells = [(obj, t) for obj, _ in wins for t in TUNERS]
+    finite = [c for c in cells if summary(list(cycles_by[c].values()))["median"] < math.inf]
+    reached_all = sum(math.isfinite(v) for c in cells for v in cycles_by[c].values())
+    runs_all = sum(len(cycles_by[c]) for c in cells)
+    if len(finite) * 2 < len(cells):
+        head = (f"- **Few runs get within {WITHIN:.0%}** in {budget} cycles ({reached_all} of "
+                f"{runs_all}; a finite median in {len(finite)} of {len(cells)} object × tuner "
+                "cells), so the ranking is by final ISE.")
+    else:
+        head = (f"- **Within {WITHIN:.0%} in {budget} cycles**: {reached_all} of {runs_all} "
+                f"runs; a finite median in {len(finite)} of {len(cells)} object × tuner cells. "
+                "The ranking is by final ISE.")
+    told = ("are not told apart" if sum(significant) * 2 < len(wins)
+            else "are told apart on most objects")
     out.append(
-        f"- **Few runs get within {WITHIN:.0%}** in {budget} cycles (the medians above are "
-        f"\"> {budget}\" nearly everywhere), so the ranking is by final ISE. Summed over the "
-        "objects the ranks (0 = best) are " + ", ".join(f"{t} {sum(ranks[t])}" for t in order)
+        head + " Summed over the objects the ranks (0 = best) are "
+        + ", ".join(f"{t} {sum(ranks[t])}" for t in order)
         + f"; the winner's lead over the runner-up is significant at 5 % on "
-        f"{sum(significant)} of {len(wins)} objects over 10 paired seeds, so at this budget "
-        f"{order[0]} and {order[1]} are not told apart, and the curves are still falling at "
-        "the end: a larger budget may reorder them.")
+        f"{sum(significant)} of {len(wins)} objects over {len(BENCH_SEEDS)} paired seeds, so "
+        f"at this budget {order[0]} and {order[1]} {told}.")
     out.append(
         f"- **Peak force in learning is the bang-bang envelope's, not the tuner's**: the "
         f"tuners' median peaks differ by {spread:.1f} N at most (all near 12 N: the "
-        "full-voltage closing overshoots the 2 N band before any law acts), with no "
-        "force-limit trip.")
+        "full-voltage closing overshoots the 2 N band before any law acts), with "
+        + ("no force-limit trip." if trips == 0 else f"{trips} force-limit trips in all."))
     return out
 
 
