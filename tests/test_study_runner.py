@@ -252,6 +252,8 @@ def test_the_scenario_suite():
     floors = {name: SCENARIOS[name].floor() for name in ("soft", "nominal", "hard")}
     assert floors == pytest.approx({"soft": 0.286, "nominal": 0.0572, "hard": 0.01145},
                                    rel=2e-3)
+    # the gel's force rises at its instantaneous stiffness (1000 N/m, as nominal's)
+    assert SCENARIOS["gel"].floor() == pytest.approx(floors["nominal"], rel=1e-12)
     assert SCENARIOS["nominal-sag"].final_supply() == 18.0
     assert SCENARIOS["nominal-sag"].floor() > floors["nominal"]
     assert SCENARIOS["nominal-to-soft"].change_iteration(12) == 7

@@ -312,8 +312,8 @@ def plant_force_rise_bound(motor: MotorParams = TABLE_I, drive: DriveParams = DE
     """
     speed = drive.jaw_speed(motor)
     candidates = [obj for obj in OBJECTS.values() if obj.kind == "spring"]
-    candidates += [obj for obj in objects if math.isfinite(obj.stiffness)]
-    return max(force_rise_bound(obj.stiffness, obj.damping, speed, period, margin)
+    candidates += [obj for obj in objects if math.isfinite(obj.rise_stiffness)]
+    return max(force_rise_bound(obj.rise_stiffness, obj.damping, speed, period, margin)
                for obj in candidates)
 
 

@@ -257,6 +257,14 @@ class ObjectParams:
             raise ValueError(f"ObjectParams.instantaneous_stiffness and relaxation_time are for "
                              f"kind 'sls' only; a {self.kind} object leaves them 0")
 
+    @property
+    def rise_stiffness(self) -> float:
+        """N/m: the stiffness that bounds how fast the force can rise at a given jaw speed
+        (dF/dt <= K·v): the instantaneous K0 = K∞ + K1 of a viscoelastic ("sls") object,
+        whose Maxwell arm is stiff to a fast squeeze, else ``stiffness``. The speed-limited
+        floor and the load cell's plausibility bound use it."""
+        return self.instantaneous_stiffness if self.kind == "sls" else self.stiffness
+
 
 #: m of free play a spring pad's joint has past its rest length (its range's upper end).
 SPRING_FREE_PLAY = 0.002

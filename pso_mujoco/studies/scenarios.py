@@ -119,7 +119,7 @@ class Scenario:
         band = ControllerConfig().error_upper if band is None else band
         supply = self.final_supply(drive)
         jaw_speed = TABLE_I.no_load_speed(supply) / drive.gear
-        return speed_limited_floor(stiffness=self.final_object.stiffness, band=band,
+        return speed_limited_floor(stiffness=self.final_object.rise_stiffness, band=band,
                                    jaw_speed=jaw_speed)
 
     def as_dict(self) -> dict:
@@ -131,7 +131,7 @@ class Scenario:
 
 def _suite() -> dict[str, Scenario]:
     plain = [Scenario(name=name, object=name, description=OBJECTS[name].description)
-             for name in ("soft", "nominal", "hard", "sponge")]
+             for name in ("soft", "nominal", "hard", "sponge", "gel")]
     more = [
         Scenario(name="nominal-to-soft", object="nominal", change_to="soft",
                  description="nominal, then 1000 → 200 N/m mid-run (the paper's change)"),
