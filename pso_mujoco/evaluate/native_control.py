@@ -59,6 +59,7 @@ from pso_mujoco.control.sensors import SensorModel
 from pso_mujoco.control.types import IMPEDANCE_SPACE, Trace
 from pso_mujoco.model import callbacks
 from pso_mujoco.model.native import build as _build
+from pso_mujoco.model.native.build import CannotChain, NativeUnavailable
 from pso_mujoco.model.params import _unknown_name_message
 from pso_mujoco.model.plant import NAMES
 from pso_mujoco.model.scene import current_address
@@ -109,14 +110,6 @@ class _CallableControl(ControlPointer):
         if isinstance(m, mujoco.MjModel):
             m, d = ctypes.c_void_p(m._address), ctypes.c_void_p(d._address)
         return ControlPointer.__call__(self, m, d)
-
-
-class NativeUnavailable(RuntimeError):
-    """The C controller could not be built or loaded (the message says why, in one line)."""
-
-
-class CannotChain(RuntimeError):
-    """A Python mjcb_control is installed: the C controller cannot chain to it."""
 
 
 class _Library:

@@ -106,8 +106,7 @@ class Plant(callbacks.CallbackScope):
         self._built_code = self._choose_motor_code()
         self.motor_code, self.motor_code_reason = self._built_code
         self._built_screw_code = self._choose_code(config.screw.thread_friction,
-                                                   native_screw.unavailable_reason,
-                                                   native_screw.NativeUnavailable)
+                                                   native_screw.unavailable_reason)
         self.screw_code, self.screw_code_reason = self._built_screw_code
         self.model = load_model(config)
         self.data = mujoco.MjData(self.model)
@@ -141,11 +140,9 @@ class Plant(callbacks.CallbackScope):
     def _choose_motor_code(self) -> tuple[str | None, str | None]:
         """(code, why auto fell back) as far as the build decides; entering may still fall
         back, if a Python act_dyn callback is installed then."""
-        return self._choose_code(self.config.motor == "callback", native.unavailable_reason,
-                                 native.NativeUnavailable)
+        return self._choose_code(self.config.motor == "callback", native.unavailable_reason)
 
-    def _choose_code(self, needed: bool, unavailable_reason, error: type
-                     ) -> tuple[str | None, str | None]:
+    def _choose_code(self, needed: bool, unavailable_reason) -> tuple[str | None, str | None]:
         if not needed:
             return None, None
         if self.motor_code_requested == "python":
@@ -154,7 +151,7 @@ class Plant(callbacks.CallbackScope):
         if reason is None:
             return "c", None
         if self.motor_code_requested == "c":
-            raise error(reason)
+            raise native.NativeUnavailable(reason)
         return "python", reason
 
     # --- lifetime -----------------------------------------------------------------------
@@ -176,34 +173,37 @@ class Plant(callbacks.CallbackScope):
 
     def _enter_motor(self, stack: contextlib.ExitStack) -> None:
         """Install the motor callback on ``stack``: C if chosen and it can chain, else Python."""
-        self.motor_code, self.motor_code_reason = self._built_code
-        if self.motor_code == "c":
-            try:
-                stack.enter_context(
-                    native.motor_callback(self.model, current_update=self.current_update))
-                return
-            except native.CannotChain as err:
-                if self.motor_code_requested == "c":
-                    raise
-                self.motor_code, self.motor_code_reason = "python", str(err)
-                _log.info("motor_code auto: the Python motor callback (%s)", err)
-        stack.enter_context(
-            motor_module.motor_callback(self.model, current_update=self.current_update))
+        self.motor_code, self.motor_code_reason = self._enter_code(
+            stack, self._built_code, "motor callback",
+            c=lambda: native.motor_callback(self.model, current_update=self.current_update),
+            python=lambda: motor_module.motor_callback(self.model,
+                                                       current_update=self.current_update))
 
     def _enter_screw(self, stack: contextlib.ExitStack) -> None:
         """Install the screw's friction callbacks on ``stack``: C if chosen and it can chain,
         else Python."""
-        self.screw_code, self.screw_code_reason = self._built_screw_code
-        if self.screw_code == "c":
+        self.screw_code, self.screw_code_reason = self._enter_code(
+            stack, self._built_screw_code, "screw callbacks",
+            c=lambda: native_screw.screw_callback(self.model),
+            python=lambda: screw_module.screw_callback(self.model))
+
+    def _enter_code(self, stack: contextlib.ExitStack, built: tuple[str | None, str | None],
+                    what: str, *, c, python) -> tuple[str, str | None]:
+        """Enter ``c()`` where the build chose C and it can chain to what is installed, else
+        ``python()`` (``motor_code="c"``: a CannotChain is raised instead); (code, why
+        auto fell back)."""
+        code, reason = built
+        if code == "c":
             try:
-                stack.enter_context(native_screw.screw_callback(self.model))
-                return
-            except native_screw.CannotChain as err:
+                stack.enter_context(c())
+                return code, reason
+            except native.CannotChain as err:
                 if self.motor_code_requested == "c":
                     raise
-                self.screw_code, self.screw_code_reason = "python", str(err)
-                _log.info("motor_code auto: the Python screw callbacks (%s)", err)
-        stack.enter_context(screw_module.screw_callback(self.model))
+                code, reason = "python", str(err)
+                _log.info("motor_code auto: the Python %s (%s)", what, err)
+        stack.enter_context(python())
+        return code, reason
 
     # --- stepping -----------------------------------------------------------------------
     def step(self, n: int = 1) -> None:

@@ -52,6 +52,7 @@ from pathlib import Path
 import mujoco
 
 from pso_mujoco.model.native import build as _build
+from pso_mujoco.model.native.build import CannotChain, NativeUnavailable
 
 __all__ = [
     "BIAS_CURRENT_LIMIT",
@@ -103,14 +104,6 @@ class _CallableActDyn(ActDynPointer):
         if isinstance(m, mujoco.MjModel):
             m, d = ctypes.c_void_p(m._address), ctypes.c_void_p(d._address)
         return ActDynPointer.__call__(self, m, d, int(actuator))
-
-
-class NativeUnavailable(RuntimeError):
-    """The C callback could not be built or loaded (the message says why, in one line)."""
-
-
-class CannotChain(RuntimeError):
-    """The installed act_dyn callback is a Python callable: the C callback cannot call it."""
 
 
 class _Library:

@@ -37,7 +37,8 @@ from pathlib import Path
 
 import mujoco
 
-__all__ = ["FLAGS", "BuildError", "build", "cache_dir", "compiler", "include_dir", "library_path"]
+__all__ = ["FLAGS", "BuildError", "CannotChain", "NativeUnavailable", "build", "cache_dir",
+           "compiler", "include_dir", "library_path"]
 
 ENV_COMPILER = "PSO_MUJOCO_CC"
 ENV_CACHE = "PSO_MUJOCO_NATIVE_CACHE"
@@ -46,6 +47,16 @@ ENV_CACHE = "PSO_MUJOCO_NATIVE_CACHE"
 FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off")
 
 _SUFFIX = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
+
+
+class NativeUnavailable(RuntimeError):
+    """A C library (the motor's, the screw's, the controller's) could not be built or
+    loaded; the message says why, in one line. The one class all three raise."""
+
+
+class CannotChain(RuntimeError):
+    """A Python callback is installed in a slot a C callback would chain to: C cannot call
+    it (nothing was changed). The one class the C motor, screw and controller raise."""
 
 
 class BuildError(RuntimeError):

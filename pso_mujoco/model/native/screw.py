@@ -29,6 +29,7 @@ import mujoco
 
 from pso_mujoco.model import screw as _screw
 from pso_mujoco.model.native import build as _build
+from pso_mujoco.model.native.build import CannotChain, NativeUnavailable
 
 __all__ = ["CannotChain", "NativeUnavailable", "library", "screw_callback",
            "unavailable_reason"]
@@ -70,14 +71,6 @@ class _CallableSensor(SensorPointer):
 
     def __call__(self, m, d, stage):
         return SensorPointer.__call__(self, *_addresses(m, d), int(stage))
-
-
-class NativeUnavailable(RuntimeError):
-    """The C screw callbacks could not be built or loaded (the message says why)."""
-
-
-class CannotChain(RuntimeError):
-    """A Python act_bias or sensor callback is installed: the C callbacks cannot call it."""
 
 
 class _Library:
