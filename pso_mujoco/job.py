@@ -248,6 +248,7 @@ class JobResult:
     true_peak_force: float | None = None  # N, the true load cell's peak (with faults)
     motor_code: str | None = None  # the callback motor's code, "c" or "python" (None: native)
     control_code: str | None = None  # the controller's code, "c" or "python" (the learning's)
+    screw_code: str | None = None  # the screw friction's code, "c" or "python" (None: none)
 
 
 #: Called as the job goes: ("iteration", its report) after each tuning iteration, then
@@ -315,7 +316,7 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
         _log_cycle(final.result, log)
         sim_time = batch_time + plant.time
         model = plant.model
-        motor_code = plant.motor_code
+        motor_code, screw_code = plant.motor_code, plant.screw_code
     recoveries = [r.as_dict() for r in recoveries + final_recoveries]
     return JobResult(
         config=config, reports=reports, best=best, final=final,
@@ -326,7 +327,7 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
         wall_time=time.perf_counter() - start, model=model,
         faults=injector.report() if injector is not None else [], recoveries=recoveries,
         true_peak_force=injector.peak_force if injector is not None else None,
-        motor_code=motor_code, control_code=codes[0],
+        motor_code=motor_code, control_code=codes[0], screw_code=screw_code,
     )
 
 
@@ -502,13 +503,15 @@ def summary(result: JobResult, *, video: str | None, figure: str,
         "faults": result.faults,
         "recoveries": result.recoveries,
         "true_peak_force_N": result.true_peak_force,
-        **({} if config.plant is None else {"plant": _plant_summary(config.resolved_plant)}),
+        **({} if config.plant is None
+           else {"plant": _plant_summary(config.resolved_plant, result.screw_code)}),
     }
 
 
-def _plant_summary(spec: PlantSpec) -> dict:
+def _plant_summary(spec: PlantSpec, screw_code: str | None) -> dict:
     """The summary's ``plant`` (only with a plant): its file, step, servo gains and the
-    hardware realism it turns on (null where off)."""
+    hardware realism it turns on (null where off; ``screw_code``: which code ran the
+    screw's friction, where it has any)."""
     servo = ControllerConfig.for_plant(spec.motor, spec.drive)
     screw = None
     if spec.screw != IDEAL_SCREW:
@@ -516,7 +519,8 @@ def _plant_summary(spec: PlantSpec) -> dict:
                  "viscous_friction_N_s_per_m": spec.screw.viscous_friction,
                  "forward_efficiency": spec.screw.forward_efficiency,
                  "back_efficiency": spec.screw.back_efficiency,
-                 "self_locking": spec.screw.self_locking, "backlash_m": spec.screw.backlash}
+                 "self_locking": spec.screw.self_locking, "backlash_m": spec.screw.backlash,
+                 "code": screw_code}
     thermal = None if spec.thermal is None else {
         "thermal_resistance_K_per_W": spec.thermal.thermal_resistance,
         "thermal_capacitance_J_per_K": spec.thermal.thermal_capacitance,

@@ -379,6 +379,8 @@ def test_the_plant_file_and_the_fit_import_no_mujoco():
 
 
 def test_the_summary_says_which_hardware_realism_the_plant_turns_on(tmp_path, capsys):
+    from pso_mujoco.model.native import screw as native_screw
+
     realism = os.path.join(ROOT, "examples", "realism")
     plant = tmp_path / "all.toml"
     heating = open(os.path.join(realism, "heating.toml")).read()
@@ -401,4 +403,6 @@ def test_the_summary_says_which_hardware_realism_the_plant_turns_on(tmp_path, ca
     assert summary["screw"] == {"coulomb_friction_N": 0.0, "viscous_friction_N_s_per_m": 0.0,
                                 "forward_efficiency": spec.screw.forward_efficiency,
                                 "back_efficiency": spec.screw.back_efficiency,
-                                "self_locking": False, "backlash_m": 0.0002}
+                                "self_locking": False, "backlash_m": 0.0002,
+                                "code": "c" if native_screw.unavailable_reason() is None
+                                else "python"}
