@@ -483,7 +483,11 @@ class ThermalParams:
         return start + (a / b - start) * -math.expm1(-b * time / self.thermal_capacitance)
 
 
-__all__ += ["COPPER_TEMPERATURE_COEFFICIENT", "CurrentLimit", "ThermalParams"]
+#: °C, the hottest a class-F winding's insulation is rated for (IEC 60085, thermal class
+#: 155): the usual class of small industrial DC motors; a winding past it burns out.
+INSULATION_CLASS_F = 155.0
+
+__all__ += ["COPPER_TEMPERATURE_COEFFICIENT", "CurrentLimit", "INSULATION_CLASS_F", "ThermalParams"]
 
 
 # --- the lead screw's friction and backlash (issue 14, item 2; off by default) ----------------

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pso_mujoco.model.params import DEFAULT_DRIVE, INSULATION_CLASS_F, TABLE_I
 from pso_mujoco.studies.runner import StudyError, run_key
 
 __all__ = ["METRICS", "SCHEMA", "VARIANTS", "RealismRun", "RealismStudy", "Variant",
@@ -333,9 +334,19 @@ def markdown(study: RealismStudy, records: list[dict], *, command: str) -> str:
             winding = median("winding_C", runs)
             if not math.isnan(winding):
                 text += f", the winding at {_num(winding)} °C after the measured cycle"
+                if winding > INSULATION_CLASS_F:
+                    text += (f" (past the {INSULATION_CLASS_F:g} °C of class-F insulation: "
+                             "this motor would burn out)")
             parts.append(text)
         lines.append(f"- **{variant.name}**: " + "; ".join(parts) + ".")
-    lines += ["", "## The variants", ""]
+    free = TABLE_I.no_load_current(DEFAULT_DRIVE.supply_voltage)
+    lines += ["", f"Why the motor runs hot: Table I's motor draws {free:.1f} A even running "
+              f"free at {DEFAULT_DRIVE.supply_voltage:g} V (its B·R = "
+              f"{TABLE_I.viscous_friction * TABLE_I.resistance:g} dominates the speed "
+              f"damping B·R + Km·Kb), so i²R is about "
+              f"{free ** 2 * TABLE_I.resistance:.0f} W whenever the jaw moves under "
+              "bang-bang, and the paper's plant has no thermal limit.",
+              "", "## The variants", ""]
     for variant in (study.paper, *study.variants):
         where = f"`{variant.plant}`" if variant.plant else "no plant file"
         lines.append(f"- **{variant.name}** ({where}): {variant.description}")
