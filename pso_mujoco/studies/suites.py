@@ -13,8 +13,8 @@
     (each candidate from the same held start, as ``scripts/reference_optimum.py``),
     24 × 30 = 720 candidates (scripts/reference_optimum.py has 744).
 
-  The budget is cut from the paper's 24 × 12 to fit about 25 minutes on a 2-core machine,
-  and the report says so.
+  The budget is cut from the paper's 24 × 12 to 12 × 8 (103 learning cycles), about 40
+  minutes on a 2-core machine, and the report says so.
 """
 
 from __future__ import annotations
@@ -247,20 +247,39 @@ def _controller_verdict(span: dict) -> str:
 
 
 def _sessions(result) -> str:
-    """The sweeps that ran these runs (OUT/sessions.json), with their wall times."""
-    ran = [s for s in load_sessions(result.out) if s.get("ran")]
+    """The sweeps that ran these runs (OUT/sessions.json), with their wall times. A sweep is
+    credited with the runs of this study whose record it wrote (the record file's time
+    within the sweep's), so a sweep of another budget in the same folder is not."""
+    import datetime as _dt
+
+    def window(session: dict) -> tuple[float, float]:
+        end = _dt.datetime.fromisoformat(session["date"]).timestamp()
+        return end - session["wall_s"] - 1.0, end + 1.0
+
+    stamps = []
+    for record in result.records:
+        path = Path(result.out) / "runs" / f"{record['key']}.json"
+        stamps.append(path.stat().st_mtime if path.exists() else math.nan)
+    ran = []
+    for session in load_sessions(result.out):
+        if not session.get("ran"):
+            continue
+        low, high = window(session)
+        count = sum(low <= t <= high for t in stamps)
+        if count:
+            ran.append((session, count))
     if not ran:
         return f"This session ran {result.ran} and took {result.wall / 60:.1f} min."
     parts = []
-    for s in ran:
+    for s, count in ran:
         load = (f", 1-min load average {s['load_before']:.1f} before and {s['load_after']:.1f} "
                 "after" if "load_before" in s else "")
-        parts.append(f"{s['date']}, `{s['command']}`: {s['ran']} run ({s['reused']} "
-                     f"reused), {s['wall_s'] / 60:.1f} min wall on {s['backend']} with "
-                     f"{s['workers']} workers{load}")
-    total = sum(s["wall_s"] for s in ran)
-    return (f"Simulated in {len(ran)} sweep{'s' if len(ran) > 1 else ''} ({'; '.join(parts)}): "
-            f"{total / 60:.1f} min wall in all, on a 2-core machine shared with other work.")
+        whole = "" if count == s["ran"] else f" of the {s['ran']} it ran"
+        parts.append(f"{s['date']}, `{s['command']}`: {count} of these runs{whole} "
+                     f"({s['wall_s'] / 60:.1f} min wall on {s['backend']} with "
+                     f"{s['workers']} workers{load})")
+    return (f"Simulated in {len(ran)} sweep{'s' if len(ran) > 1 else ''} ({'; '.join(parts)}), "
+            "on a 2-core machine shared with other work.")
 
 
 _CONTROLLERS = ("hybrid", "impedance", "pi", "fixed", "time-optimal")
