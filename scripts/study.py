@@ -14,6 +14,7 @@ report.md (medians, IQR, paired Wilcoxon comparisons over seeds) and the figures
     python scripts/study.py --suite benchmark                   # docs/benchmark.md
     python scripts/study.py --suite reproduction                # docs/reproduction.md
     python scripts/study.py --suite quick --backend ray         # an embedded Ray instance
+    python scripts/study.py --plant examples/gearmotor.toml --scenarios soft --seeds 3
     RAY_ADDRESS=HEAD_NODE:6379 python scripts/study.py --suite benchmark --backend ray
     python scripts/study.py --list                              # every name
 
@@ -83,7 +84,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--first-seed", type=_count, default=0, help="the first seed (0)")
     p.add_argument("--iterations", type=int, default=12, help="tuner iterations (12)")
     p.add_argument("--particles", type=int, default=24, help="candidates per iteration (24)")
-    p.add_argument("--plant", default="mujoco", help=f"{', '.join(PLANTS)} (mujoco)")
+    p.add_argument("--plant", default="mujoco",
+                   help=f"{', '.join(PLANTS)}, or a plant file (FILE.toml: the MuJoCo plant "
+                        "built from it) (mujoco)")
     p.add_argument("--mode", default="online", help=f"{', '.join(MODES)} (online)")
     p.add_argument("--linear", action="store_true", help="search the box linearly, not log10")
     p.add_argument("--out", type=Path, help="results folder (default studies/NAME)")
@@ -112,10 +115,13 @@ def study_from(args) -> Study:
             raise StudyError(_unknown_name_message("suite", args.suite, SUITES))
         return SUITES[args.suite]
     seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
+    # a name of PLANTS, else a plant file (the runner says if it cannot read it)
+    plant, plant_file = (args.plant, None) if args.plant in PLANTS or not (
+        args.plant.endswith(".toml") or Path(args.plant).exists()) else ("mujoco", args.plant)
     return Study(name=args.name, grids=(Grid(
         scenarios=args.scenarios, tuners=args.tuners, controllers=args.controllers,
-        seeds=seeds, iterations=args.iterations, particles=args.particles, plant=args.plant,
-        mode=args.mode, log_space=not args.linear),))
+        seeds=seeds, iterations=args.iterations, particles=args.particles, plant=plant,
+        mode=args.mode, log_space=not args.linear, plant_file=plant_file),))
 
 
 def report_only(study, out: Path, command: str, docs: Path | None) -> StudyResult:

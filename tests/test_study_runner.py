@@ -245,6 +245,35 @@ def test_tiny_mujoco_runs_measure_against_the_floor():
     assert 0.9 < f["final_ise_over_floor"] < 1.1 and frozen["change_cycle"] == 1
 
 
+def test_a_plant_file_builds_the_runs_plant_and_is_part_of_the_key(tmp_path):
+    """A grid's plant file: its runs build the plant from its text (a current limit slows
+    the jaw: another final ISE than the paper's plant, the floor from its motor and drive),
+    the key hashes the text, and the paper's plant keeps the keys it had without it."""
+    plant = tmp_path / "limited.toml"
+    plant.write_text((ROOT / "examples" / "realism" / "current_limit.toml").read_text())
+    grid = dict(scenarios=("nominal",), tuners=(), controllers=("time-optimal",), seeds=(0,),
+                iterations=2, particles=3, fixed_cycles=1)
+    (paper,) = expand(Study(name="p", grids=(Grid(**grid),)))
+    (limited,) = expand(Study(name="l", grids=(Grid(**grid, plant_file=str(plant)),)))
+    assert "plant_text" not in paper.as_dict() and limited.plant_text == plant.read_text()
+    assert paper.key == RunConfig(scenario=scenario("nominal"), tuner="none",
+                                  controller="time-optimal", seed=0, iterations=2,
+                                  particles=3, fixed_cycles=1).key
+    assert limited.key != paper.key and limited.columns()["plant_file"] == str(plant)
+    a, b = simulate(paper)["metrics"], simulate(limited)["metrics"]
+    assert a["floor"] == b["floor"]  # same motor and supply: the no-load speed's floor
+    assert b["final_ise"] > 1.5 * a["final_ise"]  # 19.9 mm/s at 5 A instead of 46.6
+    plant.write_text(plant.read_text().replace('"5 A"', '"4 A"'))
+    (edited,) = expand(Study(name="l", grids=(Grid(**grid, plant_file=str(plant)),)))
+    assert edited.key != limited.key
+    plant.write_text("[motor]\n")
+    with pytest.raises(StudyError, match=r"plant file .*limited.toml"):
+        validate(Study(name="l", grids=(Grid(**grid, plant_file=str(plant)),)), out=None)
+    with pytest.raises(StudyError, match="is for the MuJoCo plant"):
+        validate(Study(name="t", grids=(Grid(**grid, plant="toy", plant_file=str(plant)),)),
+                 out=None)
+
+
 # --- scenarios ---------------------------------------------------------------------------------
 def test_the_scenario_suite():
     assert {"soft", "nominal", "hard", "sponge", "nominal-to-soft", "nominal-to-hard",

@@ -166,6 +166,10 @@ class Grid:
     particles: int = 24  # candidates per iteration (the paper's 24)
     plant: str = "mujoco"  # "mujoco" or "toy" (pso_mujoco.studies.toy)
     mode: str = "online"  # "online" (one running plant) or "batch" (held start, offline)
+    # A plant file (pso_mujoco.model.plantfile) for the MuJoCo plant: its motor, drive, step,
+    # screw, drive realism and [sensors] (None: the paper's plant). Its text is read once,
+    # when the grid is expanded: a run carries it, and the key hashes it.
+    plant_file: str | None = None
     log_space: bool = True  # search log10 of the box
     reevaluate_best: bool = True  # re-run the best each iteration (the adaptation)
     fixed_cycles: int = 3  # cycles a controller that is not tuned runs before its measured one
@@ -229,6 +233,8 @@ class RunConfig:
     log_space: bool = True
     reevaluate_best: bool = True
     fixed_cycles: int = 3
+    plant_file: str = ""  # the plant file's name as given ("": the paper's plant)
+    plant_text: str = ""  # its text ("": the paper's plant), what the run builds from
 
     @property
     def study_controller(self) -> StudyController:
@@ -236,6 +242,8 @@ class RunConfig:
 
     def as_dict(self) -> dict:
         out = asdict(self)
+        if not self.plant_text:  # the paper's plant: the keys runs had before plant files
+            del out["plant_file"], out["plant_text"]
         out["scenario"] = self.scenario.as_dict()
         out["controller"] = self.study_controller.as_dict()
         out["schema"] = SCHEMA
@@ -258,7 +266,8 @@ class RunConfig:
                 "controller": self.controller, "seed": self.seed,
                 "iterations": self.iterations, "particles": self.particles,
                 "plant": self.plant, "mode": self.mode, "log_space": self.log_space,
-                "reevaluate_best": self.reevaluate_best, "fixed_cycles": self.fixed_cycles}
+                "reevaluate_best": self.reevaluate_best, "fixed_cycles": self.fixed_cycles,
+                "plant_file": self.plant_file}
 
 
 def canonical_json(value) -> str:
@@ -294,6 +303,11 @@ def _check_grid(grid: Grid, index: int) -> None:
             raise StudyError(f"{where}: seeds must be ints >= 0, got {seed!r}")
     if grid.plant not in PLANTS:
         raise StudyError(_unknown_name_message("plant", grid.plant, PLANTS))
+    if grid.plant_file is not None:
+        if grid.plant != "mujoco":
+            raise StudyError(f"{where}: a plant file is for the MuJoCo plant, not the "
+                             f"{grid.plant} plant")
+        _plant_spec(grid.plant_file, _plant_text(grid.plant_file))  # one line if it is bad
     if grid.mode not in MODES:
         raise StudyError(_unknown_name_message("mode", grid.mode, MODES))
     for tuner, minimum in _MIN_POPULATION.items():
@@ -312,10 +326,32 @@ def _check_grid(grid: Grid, index: int) -> None:
             raise StudyError(f"{where}: scenario {name!r} cannot change the sponge")
 
 
+def _plant_text(path: str) -> str:
+    try:
+        return Path(path).read_text()
+    except OSError as error:
+        raise StudyError(f"plant file {path}: cannot read it: {error.strerror or error}"
+                         ) from None
+
+
+def _plant_spec(source: str, text: str):
+    """A run's PlantSpec from its plant file's text (StudyError, one line, if it is bad)."""
+    from pso_mujoco.model.plantfile import PlantSpec, parse_plant
+
+    if not text:
+        return PlantSpec()
+    try:
+        return parse_plant(text, source=source)
+    except ValueError as error:
+        raise StudyError(str(error)) from None
+
+
 def expand(study: Study) -> list[RunConfig]:
     """Every run of the study, in grid order, each once (shared runs are not repeated)."""
     runs: dict[str, RunConfig] = {}
     for grid in study.grids:
+        file = grid.plant_file or ""
+        text = _plant_text(file) if file else ""
         for scenario in grid.scenarios:
             for name in grid.controllers:
                 tuners = grid.tuners if CONTROLLERS[name].tuned else (NO_TUNER,)
@@ -326,7 +362,7 @@ def expand(study: Study) -> list[RunConfig]:
                             seed=seed, iterations=grid.iterations, particles=grid.particles,
                             plant=grid.plant, mode=grid.mode, log_space=grid.log_space,
                             reevaluate_best=grid.reevaluate_best,
-                            fixed_cycles=grid.fixed_cycles)
+                            fixed_cycles=grid.fixed_cycles, plant_file=file, plant_text=text)
                         runs.setdefault(config.key, config)
     return list(runs.values())
 
@@ -408,25 +444,33 @@ def _evaluator(config: RunConfig, noise: np.random.Generator, faults: np.random.
         yield (ToyRig(stiffness=s.first_object.stiffness, law=c.law, bang_bang=c.bang_bang),
                ToyRig.floor(s.final_object.stiffness), None)
         return
-    controller = ControllerConfig(bang_bang=c.bang_bang)
+    spec = _plant_spec(config.plant_file, config.plant_text)
+    controller = ControllerConfig.for_plant(spec.motor, spec.drive, bang_bang=c.bang_bang)
+    sensors = s.sensors
+    if spec.sensors and not s.realistic_sensors:  # the plant's own, unless the scenario's
+        from pso_mujoco.control.sensors import SensorModel
+
+        sensors = SensorModel(**spec.sensor_settings())
+    floor = s.floor(drive=spec.drive, motor=spec.motor)
     if config.mode == "batch":
         from pso_mujoco.evaluate.batch import BatchEvaluator
 
         warm_up = c.given if c.given is not None else (
             NOMINAL_OPTIMUM if c.law.parameters == IMPEDANCE_SPACE else None)
         with BatchEvaluator(object=s.object, controller=controller, law=c.law,
-                            sensors=s.sensors, rng=noise, warm_up=warm_up) as evaluator:
-            yield evaluator, s.floor(), None
+                            sensors=sensors, rng=noise, warm_up=warm_up,
+                            plant=spec if config.plant_text else None) as evaluator:
+            yield evaluator, floor, None
         return
     from pso_mujoco.evaluate.faults import FaultInjector
     from pso_mujoco.evaluate.online import InStepEvaluator
     from pso_mujoco.model.plant import Plant
 
     injector = FaultInjector(faults=s.fault_list(), rng=faults) if s.faults else None
-    with Plant.make(object=s.object) as plant, \
+    with Plant.make(object=s.object, **spec.scene_options()) as plant, \
             InStepEvaluator(plant=plant, rng=noise, controller=controller, law=c.law,
-                            sensors=s.sensors, faults=injector) as evaluator:
-        yield evaluator, s.floor(), injector
+                            sensors=sensors, faults=injector) as evaluator:
+        yield evaluator, floor, injector
 
 
 def _number(value) -> float:

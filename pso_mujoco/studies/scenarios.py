@@ -48,6 +48,7 @@ from pso_mujoco.model.params import (
     OBJECTS,
     TABLE_I,
     DriveParams,
+    MotorParams,
     ObjectParams,
     _unknown_name_message,
     check_swap,
@@ -114,11 +115,14 @@ class Scenario:
                 supply -= fault.size
         return supply
 
-    def floor(self, *, drive: DriveParams = DEFAULT_DRIVE, band: float | None = None) -> float:
-        """N²·s: the speed-limited floor of the final object at the final supply."""
+    def floor(self, *, drive: DriveParams = DEFAULT_DRIVE, motor: MotorParams = TABLE_I,
+              band: float | None = None) -> float:
+        """N²·s: the speed-limited floor of the final object at the final supply, with the
+        plant's ``motor`` and ``drive`` (a current limit or screw friction only slow the jaw:
+        the floor at the no-load speed stays a lower bound there, a looser one)."""
         band = ControllerConfig().error_upper if band is None else band
         supply = self.final_supply(drive)
-        jaw_speed = TABLE_I.no_load_speed(supply) / drive.gear
+        jaw_speed = motor.no_load_speed(supply) / drive.gear
         return speed_limited_floor(stiffness=self.final_object.rise_stiffness, band=band,
                                    jaw_speed=jaw_speed)
 

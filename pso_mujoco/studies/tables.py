@@ -34,7 +34,7 @@ __all__ = ["CONFIG_COLUMNS", "METRICS", "best_so_far", "paired", "rows", "summar
 
 CONFIG_COLUMNS = ("key", "scenario", "object", "change_to", "sensors", "faults", "tuner",
                   "controller", "seed", "iterations", "particles", "plant", "mode",
-                  "log_space", "reevaluate_best", "fixed_cycles")
+                  "log_space", "reevaluate_best", "fixed_cycles", "plant_file")
 #: Every metric of a run, with its unit (the table's columns, in order).
 METRICS = {
     "final_ise": "N²·s, hold ISE of the measured cycle with the best parameters",
@@ -70,6 +70,7 @@ def rows(records: list[dict]) -> list[dict]:
                "faults": ";".join(s["faults"]), "tuner": c["tuner"],
                "controller": c["controller"]["name"]}
         row.update({name: c[name] for name in CONFIG_COLUMNS if name in c and name not in row})
+        row.setdefault("plant_file", "")  # the paper's plant (its runs' keys carry no file)
         row["status"], row["error"] = record["status"], record.get("error", "")
         metrics = record.get("metrics", {})
         for name in METRICS:
@@ -238,7 +239,8 @@ def markdown(result, table: list[dict], *, command: str, figures: dict[str, str]
                      f"{', '.join(grid.tuners) or 'none'}; controllers "
                      f"{', '.join(grid.controllers)}; seeds {len(grid.seeds)}; "
                      f"{grid.particles} particles × {grid.iterations} iterations; "
-                     f"{grid.plant} plant, {grid.mode} mode")
+                     f"{grid.plant} plant" + (f" from `{grid.plant_file}`" if grid.plant_file
+                                              else "") + f", {grid.mode} mode")
     lines += ["", "The table is `results.csv` (one row per run); medians with the interquartile "
               "range in brackets, over seeds.", "", "## Results", ""]
     lines += results_table(table)
