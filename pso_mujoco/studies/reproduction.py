@@ -561,7 +561,8 @@ def _sweeps(sessions: list[dict]) -> str:
         return ""
     parts = [f"{s['ran']} run{'s' if s['ran'] != 1 else ''} ({s['reused']} reused) in "
              f"{s['wall_s']:.0f} s on {s['backend']} with {s['workers']} worker"
-             f"{'s' if s['workers'] != 1 else ''}" for s in sessions]
+             f"{'s' if s['workers'] != 1 else ''}"
+             + (f" (`{s['command']}`)" if s.get("command") else "") for s in sessions]
     return f" in {len(sessions)} sweep{'s' if len(sessions) != 1 else ''}: " + "; ".join(parts)
 
 
