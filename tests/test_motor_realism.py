@@ -377,3 +377,18 @@ def test_the_job_and_the_command_line_refuse_the_native_limit_with_heating(tmp_p
             parse(["--plant", str(path), *argv])
     path.write_text(PLANT.replace('current_limit = "3000 mA"\n', ""))
     JobConfig(plant=str(path), mode="batch")  # heating alone runs on the dcmotor
+
+
+def test_a_recovery_reset_keeps_the_winding_hot_and_reset_cools_it():
+    """reset_open (the recovery from a non-finite state) opens the jaw and zeroes the
+    current but cannot cool the copper; reset (a new run) starts it at T_amb again."""
+    with Plant.make(object="nominal", thermal=HEAT, current_limit=LIMIT) as plant:
+        _hold_rotor(plant)
+        _run(plant, 24.0, 0.5)
+        hot = plant.winding_temperature
+        assert hot > HEAT.ambient_temperature + 10.0
+        plant.reset_open()
+        assert plant.winding_temperature == hot and plant.current == 0.0
+        assert plant.jaw_position == 0.0
+        plant.reset()
+        assert plant.winding_temperature == HEAT.ambient_temperature

@@ -218,12 +218,17 @@ class Plant(callbacks.CallbackScope):
 
     def reset_open(self) -> None:
         """Back to the reset state (jaw fully open, zero current, object at rest), keeping the
-        simulation time, the model's changes (stiffness, removed object) and mjData.userdata
-        (an in-step C controller's state): the safe recovery from a non-finite state."""
+        simulation time, the model's changes (stiffness, removed object), mjData.userdata
+        (an in-step C controller's state) and, with motor heating, the winding's
+        temperature (a recovery does not cool the copper; a non-finite one starts at
+        T_amb): the safe recovery from a non-finite state."""
         time, userdata = self.data.time, self.data.userdata.copy()
+        rise = float(self.data.act[self._rise]) if self._rise >= 0 else 0.0
         mujoco.mj_resetData(self.model, self.data)
         self.data.time = time if math.isfinite(time) else 0.0
         self.data.userdata[:] = userdata
+        if self._rise >= 0 and math.isfinite(rise):
+            self.data.act[self._rise] = rise
         mujoco.mj_forward(self.model, self.data)
 
     @property
@@ -266,7 +271,7 @@ class Plant(callbacks.CallbackScope):
     @property
     def winding_temperature(self) -> float:
         """Winding temperature (°C) with motor heating on: T_amb + the rise the motor's
-        first activation holds (reset and reset_open start it at T_amb again)."""
+        first activation holds (reset starts it at T_amb again; reset_open keeps it)."""
         if self._rise < 0:
             raise ValueError("winding_temperature: motor heating is off (SceneConfig.thermal "
                              "None; a plant file's [motor.thermal] turns it on)")
