@@ -82,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from pso_mujoco.evaluate.recording import record_log
     from pso_mujoco.model.identify import Rig, write_log
+    from pso_mujoco.model.params import IDEAL_SCREW
 
     try:
         log = record_log(plant=spec, object=args.object, contact=not args.no_contact,
@@ -90,11 +91,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"record.py: error: argument --plant: {error}", file=sys.stderr)
         return 2
     rig = Rig(lead=spec.drive.lead)
+    realism = [name for name, on in (("screw friction or backlash", spec.screw != IDEAL_SCREW),
+                                     ("a current limit", spec.current_limit is not None),
+                                     ("motor heating", spec.thermal is not None)) if on]
+    if realism:  # recorded as asked; identify.py's linear model has none of them
+        print(f"record.py: note: the plant has {', '.join(realism)}: recorded as it is; "
+              "identify.py fits an ideal screw and drive (README, 'Identification from a "
+              "log')", file=sys.stderr)
     write_log(args.out, log, comments=(
         f"recorded by scripts/record.py from the testbed: plant "
         f"{args.plant or 'the paper (default)'}, object {args.object}, "
         f"{'with' if args.noise else 'without'} sensor noise (seed {args.seed}), "
-        f"{'free motion only' if args.no_contact else 'free motion, then pressed into the object'}",
+        f"{'free motion only' if args.no_contact else 'free motion, then pressed into the object'}"
+        + (f"; the plant has {', '.join(realism)}" if realism else ""),
         f"rig: lead {rig.lead!r} m, moving mass {rig.moving_mass!r} kg, pad mass "
         f"{rig.pad_mass!r} kg (identify.py --plant gives the drive)",
     ))

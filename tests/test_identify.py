@@ -169,3 +169,16 @@ def test_record_rejects_bad_input_with_one_line(tmp_path, capsys):
     assert err.count("\n") == 1 and "unknown spring object 'sponge'" in err
     assert record.main([str(tmp_path / "nope" / "x.csv")]) == 2
     assert "cannot write" in capsys.readouterr().err
+
+
+def test_the_recording_is_of_the_plant_as_its_file_says():
+    """record_log builds the plant file's plant, its hardware realism included: a current
+    limit caps the logged current, where the ideal drive's log goes past it."""
+    from pso_mujoco.evaluate.recording import record_log
+    from pso_mujoco.model.params import CurrentLimit
+    from pso_mujoco.model.plantfile import PlantSpec
+
+    ideal = record_log(plant=PlantSpec(), contact=False)
+    limited = record_log(plant=PlantSpec(current_limit=CurrentLimit(3.0)), contact=False)
+    assert np.abs(ideal.current).max() > 6.0
+    assert np.abs(limited.current).max() <= 3.0

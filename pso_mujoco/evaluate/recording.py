@@ -101,7 +101,9 @@ def record_log(*, plant: PlantSpec | None = None, object: str | ObjectParams = "
     quantum = 2.0 * math.pi / counts
     samples = int(round(duration(contact) / sample_period))
     rows = np.empty((samples, 5))
-    with Plant.make(object=object, motor_params=plant.motor, drive=plant.drive, sim=sim,
+    # The plant as its spec says, its screw and drive realism included (the identification's
+    # linear model has none of them: pso_mujoco.model.identify says what that does).
+    with Plant.make(object=object, **{**plant.scene_options(), "sim": sim},
                     current_update="exact") as p:
         gear, limit, contact_travel = p.gear, plant.drive.supply_voltage, p.contact_travel
         model, data = p.model, p.data

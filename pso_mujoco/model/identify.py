@@ -22,8 +22,12 @@ column         unit  meaning and sign
 The rig's known parts are given, not fitted (:class:`Rig`): the lead, the moving mass m_c
 (carriage, nut and jaw) and the object's pad mass m_p. Fitted: R, L, Km, Kb, B, J and, when
 the load cell sees contact, K, c and the contact travel q_c (with the angle's offset at the
-first sample, a nuisance parameter). The screw's Coulomb friction is not in the model (issue
-14's realism item); B is the rotor's and the screw's viscous friction together.
+first sample, a nuisance parameter). The hardware realism of the plant file (the screw's
+Coulomb friction, efficiency and backlash, a driver's current limit, motor heating;
+``scripts/record.py`` records a plant with them on) is not in this linear model: B is the
+rotor's and the screw's viscous friction together, and a log from such a plant is fitted
+as if screw and drive were ideal: the estimates are then the best plant of this model, not
+the true parameters (the realism's own numbers come from the datasheet, not the fit).
 
 **The fit.** An equation-error regression on the integrated equations (linear in the
 parameters, no derivative of a noisy signal but the speed's) gives the first guess; then
