@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from pso_mujoco.atomic import atomic_output
-from pso_mujoco.control.types import IMPEDANCE_SPACE
+from pso_mujoco.control.types import IMPEDANCE_SPACE, NOMINAL_OPTIMUM
 from pso_mujoco.studies.reproduction_study import ReproductionStudy, Settings
 from pso_mujoco.studies.runner import Definition, Grid, Study, load_sessions
 from pso_mujoco.studies.tables import (
@@ -184,8 +184,11 @@ def benchmark_markdown(result, *, command: str) -> str:
     lines += ["", "## Which tuner wins where", ""]
     trips = sum(int(r["metrics"]["trips"]) for r in _select(records, controller="hybrid",
                                                              **learn))
+    fixed = _metric(_select(records, object="nominal", tuner="none", controller="fixed",
+                            mode="online"), "final_ise")
+    online_optimum = summary(fixed)["median"] / refs["nominal"] if fixed else math.nan
     lines += _verdicts(wins, cycles_by, final_by, refs, cycles_budget, peaks, walls, halves,
-                       trips)
+                       trips, online_optimum)
     lines += ["", "## Controllers: hold ISE against the speed-limited floor", "",
               f"Final hold ISE / e0³/(3 K v_max), median (IQR) over {len(CONTROLLER_SEEDS)} "
               f"seeds; the tuned ones by PSO at the budget above, fixed with the nominal "
@@ -295,7 +298,7 @@ _CONTROLLER_NOTES = [
 
 
 def _verdicts(wins, cycles_by, final_by, refs, budget: int, peaks, walls, halves,
-              trips: int) -> list[str]:
+              trips: int, online_optimum: float) -> list[str]:
     """Who won where, by how much and whether the pairs say it is real; then why, with the
     numbers that point to it."""
     out, significant = [], []
@@ -365,6 +368,16 @@ def _verdicts(wins, cycles_by, final_by, refs, budget: int, peaks, walls, halves
         + f"; the winner's lead over the runner-up is significant at 5 % on "
         f"{sum(significant)} of {len(wins)} objects over {len(BENCH_SEEDS)} paired seeds, so "
         f"at this budget {order[0]} and {order[1]} {told}.")
+    if math.isfinite(online_optimum):
+        out.append(
+            f"- **Online is not offline**: the fixed controller at the nominal optimum "
+            f"{NOMINAL_OPTIMUM.as_tuple()} scores {num(online_optimum)}× nominal's offline "
+            "optimum in its measured online cycle, which starts from the previous cycle's "
+            "open jaw, not from the reference's held grip: on nominal, online, \"within "
+            f"{WITHIN:.0%}\" of the offline optimum asks for "
+            + (f"about what the optimum itself gives ({num(online_optimum - 1.0, 2)} of the "
+               f"{WITHIN:.0%})." if online_optimum > 1.0 + 0.5 * WITHIN else
+               "little more than the optimum itself gives."))
     out.append(
         f"- **Peak force in learning is the bang-bang envelope's, not the tuner's**: the "
         f"tuners' median peaks differ by {spread:.1f} N at most (all near 12 N: the "
