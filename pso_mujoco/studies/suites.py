@@ -375,8 +375,8 @@ def _verdicts(wins, cycles_by, final_by, refs, budget: int, peaks, walls, halves
             "optimum in its measured online cycle, which starts from the previous cycle's "
             "open jaw, not from the reference's held grip: on nominal, online, \"within "
             f"{WITHIN:.0%}\" of the offline optimum asks for "
-            + (f"about what the optimum itself gives ({num(online_optimum - 1.0, 2)} of the "
-               f"{WITHIN:.0%})." if online_optimum > 1.0 + 0.5 * WITHIN else
+            + (f"about what the optimum itself gives (it is {online_optimum - 1.0:.1%} "
+               "above it online)." if online_optimum > 1.0 + 0.5 * WITHIN else
                "little more than the optimum itself gives."))
     out.append(
         f"- **Peak force in learning is the bang-bang envelope's, not the tuner's**: the "
