@@ -18,8 +18,6 @@ import math
 import os
 import subprocess
 import sys
-from collections.abc import Mapping
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -27,25 +25,21 @@ import pytest
 from pso_mujoco.control import (
     ControllerConfig,
     HybridForceController,
-    LawContext,
     ScalarHybridForceController,
-    Signals,
 )
-from pso_mujoco.control.cycle import GripCycle, ScalarGripCycleRunner
+from pso_mujoco.control.baselines import PI_SPACE, PIForce, PIParams
+from pso_mujoco.control.cycle import GripCycle
 from pso_mujoco.control.types import (
     NOMINAL_OPTIMUM,
-    CycleResult,
-    ParameterSpace,
-    Recovery,
-    Trace,
     control_steps,
     cycle_failure,
 )
 from pso_mujoco.evaluate.batch import BatchEvaluator, run_sequential
 from pso_mujoco.evaluate.online import InStepEvaluator
 from pso_mujoco.evaluate.protocol import Evaluator
-from pso_mujoco.model.params import DriveParams, ObjectParams, check_swap, object_params
+from pso_mujoco.model.params import DriveParams, check_swap, object_params
 from pso_mujoco.model.plant import Plant
+from pso_mujoco.studies.toy import ToyRig
 from pso_mujoco.tune.pso import PSOConfig
 from pso_mujoco.tune.tuner import OnlineTuner, TunerConfig
 
@@ -151,66 +145,12 @@ def test_only_spring_objects_swap():
 
 
 # --- a fourth evaluator -------------------------------------------------------------------
-class IntegratorRig:
-    """A user's evaluator in pure numpy: the hybrid controller on θ̇ = K0·V, F = K·(θ − θc)⁺.
-
-    It reuses the project's cycle runner and controller (so it gets the same cycles,
-    safety and metrics) around its own plant, as a hardware rig's driver would.
-    """
-
-    K0 = 0.5  # rad/(V·s)
-    CONTACT = 0.05  # rad from the open position to the contact point
-
-    def __init__(self, *, stiffness: float = 1000.0) -> None:
-        self.controller_config = ControllerConfig(supply_voltage=3.0, kp=30.0, kd=0.0)
-        self.cycle = GripCycle(open_position=0.0)
-        self.controller = ScalarHybridForceController(config=self.controller_config, gear=1.0)
-        self.parameters = self.controller.parameters
-        self.runner = ScalarGripCycleRunner(cycle=self.cycle, controller=self.controller)
-        self.stiffness = stiffness
-        self.theta = 0.0
-        self._time = 0.0
-        self.recoveries: list[Recovery] = []
-        self._trace: Trace | None = None
-
-    @property
-    def time(self) -> float:
-        return self._time
-
-    def set_object(self, obj: ObjectParams) -> None:
-        self.stiffness = obj.stiffness
-
-    def record(self, capacity: int | None) -> Trace | None:
-        self._trace = None if capacity is None else Trace(capacity)
-        return self._trace
-
-    def run_cycles(self, params) -> list[CycleResult]:
-        return [self._cycle(item) for item in params]
-
-    def _cycle(self, params) -> CycleResult:
-        h = self.controller_config.control_period
-        self.controller.clear_trip()
-        self.controller.set_params(params.as_tuple())
-        start = self._time
-        self.runner.start()
-        while not self.runner.done and self._time - start < self.cycle.max_duration:
-            force = self.stiffness * max(self.theta - self.CONTACT, 0.0)
-            voltage = self.runner.tick(force, self.theta)
-            if self._trace is not None:
-                self._trace.append(self._time, force, self.runner.command, voltage, self.theta,
-                                   self.controller.in_band, self.runner.phase, math.nan,
-                                   math.nan)
-            self.theta += h * self.K0 * voltage
-            self._time += h
-        metrics = self.runner.metrics()
-        failed = cycle_failure(supervisor="" if self.runner.done else "cycle did not finish",
-                               tripped=bool(metrics.tripped[0]))
-        return CycleResult.from_metrics(metrics, params=params, failed=failed,
-                                        start_time=start, duration=self._time - start)
+# ToyRig (pso_mujoco.studies.toy) is an evaluator in pure numpy outside evaluate/: the
+# hybrid controller on θ̇ = K0·V, F = K·(θ − θc)⁺, as a hardware rig's driver would wrap it.
 
 
 def test_a_users_evaluator_is_driven_by_the_unchanged_tuner():
-    rig = IntegratorRig()
+    rig = ToyRig()
     assert isinstance(rig, Evaluator)
     tuner = OnlineTuner(evaluator=rig, rng=np.random.default_rng(3),
                         config=TunerConfig(pso=PSOConfig(particles=6, iterations=4)))
@@ -231,90 +171,8 @@ def test_a_users_evaluator_is_driven_by_the_unchanged_tuner():
 
 
 # --- a user's control law -----------------------------------------------------------------
-@dataclass(frozen=True)
-class PIParams:
-    kp: float  # V/N
-    ki: float  # V/(N·s)
-
-    @classmethod
-    def from_array(cls, values) -> PIParams:
-        kp, ki = (float(v) for v in values)
-        return cls(kp=kp, ki=ki)
-
-    def as_tuple(self) -> tuple[float, float]:
-        return (self.kp, self.ki)
-
-
-PI_SPACE = ParameterSpace(names=("kp", "ki"), units=("V/N", "V/(N·s)"), lower=(0.01, 0.01),
-                          upper=(100.0, 1000.0), type=PIParams)
-
-
-class ScalarPI:
-    """u = kp e + ki ∫e dt inside the band; the integral starts at 0 on each entry."""
-
-    def __init__(self, context: LawContext) -> None:
-        self.h = context.period
-        self.kp = self.ki = 1.0
-        self.reset()
-
-    def set_params(self, values) -> None:
-        self.kp, self.ki = (float(v) for v in values)
-
-    def reset(self) -> None:
-        self.integral = 0.0
-        self.active = False
-
-    def update(self, s: Signals, active: bool) -> float:
-        if not active:
-            self.active = False
-            return 0.0
-        if not self.active:
-            self.integral = 0.0
-            self.active = True
-        self.integral += s.error * self.h
-        return self.kp * s.error + self.ki * self.integral
-
-    def state(self) -> dict[str, float]:
-        return {"integral": self.integral}
-
-
-class VectorPI:
-    def __init__(self, context: LawContext, n: int) -> None:
-        self.h = context.period
-        self.gains = np.ones((n, 2))
-        self.integral = np.zeros(n)
-        self.active = np.zeros(n, dtype=bool)
-
-    def set_params(self, values) -> None:
-        self.gains[:] = values
-
-    def reset(self) -> None:
-        self.integral[:] = 0.0
-        self.active[:] = False
-
-    def update(self, s: Signals, active: np.ndarray) -> np.ndarray:
-        self.integral[active & ~self.active] = 0.0
-        self.active[:] = active
-        self.integral += np.where(active, s.error * self.h, 0.0)
-        return self.gains[:, 0] * s.error + self.gains[:, 1] * self.integral
-
-    def state(self) -> dict[str, np.ndarray]:
-        return {"integral": self.integral.copy(), "active": self.active.copy()}
-
-    def load_state(self, state: Mapping[str, np.ndarray]) -> None:
-        for name, value in state.items():
-            getattr(self, name)[:] = value
-
-
-@dataclass(frozen=True)
-class PIForce:
-    parameters: ParameterSpace = PI_SPACE
-
-    def scalar(self, context: LawContext) -> ScalarPI:
-        return ScalarPI(context)
-
-    def vector(self, context: LawContext, n: int) -> VectorPI:
-        return VectorPI(context, n)
+# PIForce (pso_mujoco.control.baselines) is a law outside laws.py, plugged in through the
+# ControlLaw seam alone: PI_SPACE for its parameters, a scalar and a vector form.
 
 
 def test_pi_law_scalar_and_vector_forms_agree_in_the_envelope():
