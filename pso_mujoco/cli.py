@@ -53,7 +53,7 @@ import os
 import sys
 import tempfile
 
-from pso_mujoco.cliargs import choice, nonnegative_int, positive_int
+from pso_mujoco.cliargs import Parser, UsageError, choice, nonnegative_int, positive_int
 
 # These modules are pure Python: importing them does not import mujoco, which must not be
 # imported before MUJOCO_GL is chosen (tests/test_grip.py checks it).
@@ -72,15 +72,6 @@ OBJECT_NAMES = tuple(OBJECTS)
 CONTROLLER_NAMES = tuple(CONTROLLERS)
 MOTOR_NAMES = MOTOR_BACKENDS
 MODE_NAMES = MODES
-
-
-class UsageError(Exception):
-    """A bad command line: one line on stderr, exit code 2."""
-
-
-class Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, no usage dump
-        raise UsageError(message)
 
 
 def _object(value: str) -> str:

@@ -22,10 +22,10 @@ not in the tests (developers' guide).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
+from pso_mujoco.cliargs import ExitParser
 from pso_mujoco.studies.benchmark import FULL, QUICK, markdown, run, write
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -33,7 +33,7 @@ DEFAULT_OUT = ROOT / "docs" / "performance.json"
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ExitParser(prog="bench.py", description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true",
                         help="a fast smoke run (small swarm, 2 iterations); writes nothing "
                              "unless --out is given")

@@ -36,14 +36,7 @@ import math
 import os
 import sys
 
-
-class UsageError(Exception):
-    pass
-
-
-class Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
-        raise UsageError(message)
+from pso_mujoco.cliargs import Parser, UsageError
 
 
 def _positive(what: str):

@@ -22,7 +22,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from pso_mujoco.cliargs import positive_int
+from pso_mujoco.cliargs import ExitParser, positive_int
 from pso_mujoco.studies.realism import RealismStudy, markdown, write_page
 from pso_mujoco.studies.runner import BACKENDS, StudyError, load_records, run_study, validate
 
@@ -30,14 +30,8 @@ ROOT = Path(__file__).resolve().parent.parent
 PROG = "realism.py"
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit 2 (not argparse's usage block)
-        print(f"{PROG}: error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description=__doc__.splitlines()[0],
+    p = ExitParser(prog=PROG, description=__doc__.splitlines()[0],
                 formatter_class=argparse.RawDescriptionHelpFormatter,
                 epilog="\n".join(__doc__.splitlines()[1:]))
     p.add_argument("--seeds", type=positive_int, help="seeds 0..N-1 (5)")

@@ -23,16 +23,7 @@ import argparse
 import os
 import sys
 
-from pso_mujoco.cliargs import nonnegative_int
-
-
-class UsageError(Exception):
-    pass
-
-
-class Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
-        raise UsageError(message)
+from pso_mujoco.cliargs import Parser, UsageError, nonnegative_int
 
 
 def build_parser() -> Parser:

@@ -12,7 +12,6 @@ box [0.01, 1000]³.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -22,6 +21,7 @@ import time
 import numpy as np
 from scipy.optimize import differential_evolution
 
+from pso_mujoco.cliargs import ExitParser
 from pso_mujoco.control.types import ImpedanceParams
 from pso_mujoco.evaluate.online import InStepEvaluator
 from pso_mujoco.model.plant import Plant
@@ -39,7 +39,7 @@ def cycle_cost(log_params: np.ndarray, object: str = "nominal") -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ExitParser(prog="reference_optimum.py", description=__doc__.splitlines()[0])
     parser.add_argument("--object", default="nominal")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--popsize", type=int, default=8)

@@ -28,7 +28,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from pso_mujoco.cliargs import positive_int
+from pso_mujoco.cliargs import ExitParser, positive_int
 from pso_mujoco.studies.reproduction_study import ReproductionStudy, Settings, results_of
 from pso_mujoco.studies.runner import BACKENDS, StudyError, load_sessions, run_study
 
@@ -37,7 +37,7 @@ DEFAULT_OUT = ROOT / "docs"
 
 
 def parse(argv: list[str] | None) -> tuple[Settings, argparse.Namespace]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+    parser = ExitParser(prog="reproduce_paper.py", description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog="\n".join(__doc__.splitlines()[1:]))
     parser.add_argument("--seeds", type=positive_int, help="seeds per experiment (10)")

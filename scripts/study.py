@@ -29,6 +29,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from pso_mujoco.cliargs import ExitParser
 from pso_mujoco.studies.controllers import CONTROLLERS
 from pso_mujoco.studies.runner import (
     BACKENDS,
@@ -49,12 +50,6 @@ ROOT = Path(__file__).resolve().parent.parent
 PROG = "study.py"
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit 2 (not argparse's usage block)
-        print(f"{PROG}: error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-
 def _names(text: str) -> tuple[str, ...]:
     return tuple(name.strip() for name in text.split(",") if name.strip())
 
@@ -69,7 +64,7 @@ def _count(text: str) -> int:
 def parser() -> argparse.ArgumentParser:
     from pso_mujoco.studies.suites import SUITES
 
-    p = _Parser(prog=PROG, description=__doc__.splitlines()[0],
+    p = ExitParser(prog=PROG, description=__doc__.splitlines()[0],
                 formatter_class=argparse.RawDescriptionHelpFormatter,
                 epilog="\n".join(__doc__.splitlines()[1:]))
     p.add_argument("--suite", help=f"a ready-made study: {', '.join(SUITES)}")
