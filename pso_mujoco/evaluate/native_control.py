@@ -112,27 +112,17 @@ class _CallableControl(ControlPointer):
         return ControlPointer.__call__(self, m, d)
 
 
-class _Library:
+class _Library(_build.ChainedLibrary):
     def __init__(self, path: Path) -> None:
-        self.path = path
-        self.cdll = ctypes.CDLL(str(path))
+        super().__init__(path, set_previous="pso_control_set_previous")
         size = self.cdll.pso_control_state_size
         size.restype = ctypes.c_int
         if size() != SIZE:
             raise OSError(f"{path.name}: state of {size()} doubles, the source parses as {SIZE}")
         self.control = _CallableControl(("pso_control", self.cdll))
-        self._set_previous = self.cdll.pso_control_set_previous
-        self._set_previous.argtypes = [ctypes.c_void_p]
-        self._set_previous.restype = None
         self.tick = self.cdll.pso_control_tick
         self.tick.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
         self.tick.restype = ctypes.c_double
-        self.installs = 0  # under _LOCK
-        self.previous = None  # the displaced ctypes pointer, kept alive while chained
-
-    def chain_to(self, previous) -> None:
-        self.previous = previous
-        self._set_previous(None if previous is None else ctypes.cast(previous, ctypes.c_void_p))
 
 
 _LOCK = threading.Lock()
@@ -175,7 +165,7 @@ def installed() -> Iterator[_Library]:
         with _LOCK:
             lib.installs -= 1
             if lib.installs == 0 and mujoco.get_mjcb_control() is lib.control:
-                mujoco.set_mjcb_control(lib.previous)
+                mujoco.set_mjcb_control(lib.previous[0])
                 lib.chain_to(None)
 
 

@@ -106,23 +106,12 @@ class _CallableActDyn(ActDynPointer):
         return ActDynPointer.__call__(self, m, d, int(actuator))
 
 
-class _Library:
-    """The loaded library: the installable pointer and the previous-callback setter."""
+class _Library(_build.ChainedLibrary):
+    """The loaded library: the installable pointer, chained to the one it displaced."""
 
     def __init__(self, path: Path) -> None:
-        self.path = path
-        self.cdll = ctypes.CDLL(str(path))
+        super().__init__(path, set_previous="pso_motor_set_previous")
         self.act_dyn = _CallableActDyn(("pso_motor_act_dyn", self.cdll))
-        self._set_previous = self.cdll.pso_motor_set_previous
-        self._set_previous.argtypes = [ctypes.c_void_p]
-        self._set_previous.restype = None
-        # Slot bookkeeping (touched only under _LOCK).
-        self.installs = 0
-        self.previous = None  # the displaced ctypes pointer, kept alive while chained
-
-    def chain_to(self, previous) -> None:
-        self.previous = previous
-        self._set_previous(None if previous is None else ctypes.cast(previous, ctypes.c_void_p))
 
 
 _LOCK = threading.Lock()
@@ -190,6 +179,6 @@ def motor_callback(model: mujoco.MjModel, *, current_update: str = "euler") -> I
         with _LOCK:
             lib.installs -= 1
             if lib.installs == 0 and mujoco.get_mjcb_act_dyn() is lib.act_dyn:
-                mujoco.set_mjcb_act_dyn(lib.previous)
+                mujoco.set_mjcb_act_dyn(lib.previous[0])
                 lib.chain_to(None)
 

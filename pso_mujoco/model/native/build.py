@@ -24,6 +24,7 @@ Environment:
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
@@ -37,8 +38,8 @@ from pathlib import Path
 
 import mujoco
 
-__all__ = ["FLAGS", "BuildError", "CannotChain", "NativeUnavailable", "build", "cache_dir",
-           "compiler", "include_dir", "library_path"]
+__all__ = ["FLAGS", "BuildError", "CannotChain", "ChainedLibrary", "NativeUnavailable",
+           "build", "cache_dir", "compiler", "include_dir", "library_path"]
 
 ENV_COMPILER = "PSO_MUJOCO_CC"
 ENV_CACHE = "PSO_MUJOCO_NATIVE_CACHE"
@@ -57,6 +58,29 @@ class NativeUnavailable(RuntimeError):
 class CannotChain(RuntimeError):
     """A Python callback is installed in a slot a C callback would chain to: C cannot call
     it (nothing was changed). The one class the C motor, screw and controller raise."""
+
+
+class ChainedLibrary:
+    """A loaded C callback library that chains to the callbacks it displaced: the three
+    (motor, screw, controller) share this bookkeeping. ``set_previous``: the library's
+    setter taking one pointer per slot it installs; ``installs`` counts nested installs and
+    ``previous`` keeps the displaced ctypes pointers alive while chained (both touched only
+    under the installing module's lock)."""
+
+    def __init__(self, path: Path, *, set_previous: str, slots: int = 1) -> None:
+        self.path = path
+        self.cdll = ctypes.CDLL(str(path))
+        self._set_previous = self.cdll[set_previous]
+        self._set_previous.argtypes = [ctypes.c_void_p] * slots
+        self._set_previous.restype = None
+        self.installs = 0
+        self.previous: tuple = (None,) * slots
+
+    def chain_to(self, *previous) -> None:
+        """Chain the C callbacks to ``previous`` (one per slot; None: nothing)."""
+        self.previous = previous
+        self._set_previous(*(None if p is None else ctypes.cast(p, ctypes.c_void_p)
+                             for p in previous))
 
 
 class BuildError(RuntimeError):
@@ -144,8 +168,8 @@ class Loader:
 
     A failure (no compiler, a failed build or load) is warned once, in one line, per
     (compiler, cache folder) setting and remembered: ``get`` then raises ``error`` with the
-    same line, and the caller runs its Python path. Used by the C motor callback and the C
-    controller alike.
+    same line, and the caller runs its Python path. Used by the C motor callback, the
+    screw's C callbacks and the C controller alike.
     """
 
     def __init__(self, source: Path, defines: Mapping[str, object], *, make, error: type,

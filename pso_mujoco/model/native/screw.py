@@ -73,22 +73,13 @@ class _CallableSensor(SensorPointer):
         return SensorPointer.__call__(self, *_addresses(m, d), int(stage))
 
 
-class _Library:
+class _Library(_build.ChainedLibrary):
+    """The loaded library: the two installable pointers, chained to the ones displaced."""
+
     def __init__(self, path: Path) -> None:
-        self.path = path
-        self.cdll = ctypes.CDLL(str(path))
+        super().__init__(path, set_previous="pso_screw_set_previous", slots=2)
         self.bias = _CallableBias(("pso_screw_act_bias", self.cdll))
         self.sensor = _CallableSensor(("pso_screw_sensor", self.cdll))
-        self._set_previous = self.cdll.pso_screw_set_previous
-        self._set_previous.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-        self._set_previous.restype = None
-        self.installs = 0  # touched only under _LOCK
-        self.previous = (None, None)  # the displaced ctypes pointers, kept alive
-
-    def chain_to(self, bias, sensor) -> None:
-        self.previous = (bias, sensor)
-        self._set_previous(*(None if p is None else ctypes.cast(p, ctypes.c_void_p)
-                             for p in (bias, sensor)))
 
 
 _LOCK = threading.Lock()
