@@ -21,11 +21,10 @@ from hypothesis import strategies as st
 from pso_mujoco.evaluate.online import InStepEvaluator
 from pso_mujoco.model.params import object_params
 from pso_mujoco.model.plant import Plant
+from pso_mujoco.studies.toy import ToyRig
 from pso_mujoco.tune.pso import ParticleSwarm, PSOConfig
 from pso_mujoco.tune.tuner import OnlineTuner, TunerConfig
 from pso_mujoco.tune.tuners import TPE, TUNERS, DifferentialEvolution, Tuner, make_tuner
-
-from test_protocols import IntegratorRig  # isort: skip  (a sibling test module)
 
 LOWER, UPPER = np.full(3, 0.01), np.full(3, 1000.0)  # the paper's (m, b, k) box
 INFORMED = ("pso", "cma", "de", "tpe")  # the tuners that must beat random search
@@ -112,7 +111,7 @@ def test_pso_tuner_is_the_particle_swarm_bit_for_bit():
     assert swarm.best_cost == tuner.best_cost
     assert np.array_equal(swarm.best_position, tuner.best_position)
     # OnlineTuner's default builds the swarm of TunerConfig().pso exactly.
-    rig = IntegratorRig()
+    rig = ToyRig()
     default = OnlineTuner(evaluator=rig, rng=np.random.default_rng(0))
     assert type(default.swarm) is ParticleSwarm and default.tuner is default.swarm
     assert default.swarm.config == TunerConfig().pso
@@ -239,7 +238,7 @@ def test_forget_between_ask_and_tell_keeps_only_the_fresh_costs(name):
 # --- the online loop ---------------------------------------------------------------------
 @pytest.mark.parametrize("name", TUNERS)
 def test_each_tuner_drives_the_online_tuner_on_a_users_rig(name):
-    rig = IntegratorRig()
+    rig = ToyRig()
     config = TunerConfig(tuner=name, pso=PSOConfig(particles=6, iterations=3))
     tuner = OnlineTuner(evaluator=rig, rng=np.random.default_rng(2), config=config)
     reports = tuner.run(2)
@@ -254,7 +253,7 @@ def test_each_tuner_drives_the_online_tuner_on_a_users_rig(name):
 
 
 def test_a_tuner_built_by_make_tuner_is_passed_in():
-    rig = IntegratorRig()
+    rig = ToyRig()
     lower, upper = rig.parameters.bounds
     de = make_tuner("de", lower=lower, upper=upper, population=5, iterations=2,
                     log_space=True, rng=np.random.default_rng(0))
