@@ -15,6 +15,7 @@ import pytest
 from pso_mujoco.studies import realism
 from pso_mujoco.studies.realism import VARIANTS, RealismStudy, Variant
 from pso_mujoco.studies.runner import Definition, Run, StudyError, run_study
+from pso_mujoco.studies.tables import fmt, summary
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "scripts" / "realism.py"
@@ -87,15 +88,18 @@ def test_a_tiny_study_measures_each_variant_against_the_paper(tmp_path):
     page = (tmp_path / "realism.md").read_text()
     ratio = by["limit"]["final_ise"] / by["paper"]["final_ise"]
     (row,) = [line for line in page.splitlines() if line.startswith("| limit | nominal |")]
-    assert f"| {ratio:.3g} ({ratio:.3g}–{ratio:.3g}) |" in row
+    assert f"| {ratio:.3g} |" in row  # one seed: the median alone (tables.fmt)
     assert "| paper | nominal |" in page and "1 (the pair)" in page
 
 
 def test_medians_keep_a_force_that_never_settled():
-    assert realism._stats([1.0, math.inf, math.inf]) == (math.inf, math.inf, math.inf)
-    median, q1, _ = realism._stats([1.0, 2.0, math.inf, math.nan])
-    assert median == 2.0 and q1 == 1.5
-    assert realism._cell([math.nan]) == "—"
+    """The page's medians (pso_mujoco.studies.tables, the runner's one summary): ∞ (never
+    settled) is a sample, nan (no heating) is none."""
+    s = summary([1.0, math.inf, math.inf])
+    assert (s["median"], s["q1"], s["q3"]) == (math.inf, math.inf, math.inf)
+    s = summary([1.0, 2.0, math.inf, math.nan])
+    assert s["median"] == 2.0 and s["q1"] == 1.5
+    assert fmt([math.nan]) == "n/a"
 
 
 @pytest.fixture(scope="module")

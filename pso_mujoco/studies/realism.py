@@ -28,6 +28,7 @@ import numpy as np
 
 from pso_mujoco.model.params import DEFAULT_DRIVE, INSULATION_CLASS_F, TABLE_I
 from pso_mujoco.studies.runner import StudyError, run_key
+from pso_mujoco.studies.tables import fmt, num, summary
 
 __all__ = ["METRICS", "SCHEMA", "VARIANTS", "RealismRun", "RealismStudy", "Variant",
            "execute", "markdown", "write_page"]
@@ -239,31 +240,6 @@ class RealismStudy:
 
 
 # --- the page ------------------------------------------------------------------------------
-_BIG = 1e300  # ∞ (a force that never settled) stands in as a huge number, then back
-
-
-def _stats(values: list[float]) -> tuple[float, float, float]:
-    """(median, q1, q3), nan samples dropped, ∞ kept as a legitimate sample."""
-    v = np.asarray([x for x in values if not math.isnan(x)], dtype=float)
-    if v.size == 0:
-        return math.nan, math.nan, math.nan
-    q = np.percentile(np.clip(v, -_BIG, _BIG), [50, 25, 75])
-    return tuple(math.inf if x >= _BIG / 2 else float(x) for x in q)
-
-
-def _num(x: float, digits: int = 3) -> str:
-    if math.isnan(x):
-        return "—"
-    return "∞" if math.isinf(x) else f"{x:.{digits}g}"
-
-
-def _cell(values: list[float], digits: int = 3) -> str:
-    median, q1, q3 = _stats(values)
-    if math.isnan(median):
-        return "—"
-    return f"{_num(median, digits)} ({_num(q1, digits)}–{_num(q3, digits)})"
-
-
 def markdown(study: RealismStudy, records: list[dict], *, command: str) -> str:
     """The realism page: per variant and object, medians (IQR) over seeds, and the paired
     ratio of the tuned ISE to the paper's plant on the baseline object."""
@@ -302,13 +278,13 @@ def markdown(study: RealismStudy, records: list[dict], *, command: str) -> str:
             m = [runs[s] for s in seeds]
             ratios = [runs[s]["final_ise"] / paper[s]["final_ise"] for s in seeds
                       if s in paper]
-            ratio = "1 (the pair)" if variant.name == "paper" else _cell(ratios)
+            ratio = "1 (the pair)" if variant.name == "paper" else fmt(ratios)
             shown = obj if obj == base else f"{obj} (paired with {base})"
             lines.append(
-                f"| {variant.name} | {shown} | {_cell([x['final_ise'] for x in m])} | "
-                f"{ratio} | {_cell([x['final_settle_s'] for x in m])} | "
-                f"{_cell([x['learning_peak_N'] for x in m])} | "
-                f"{sum(x['trips'] for x in m)} | {_cell([x['winding_C'] for x in m])} |")
+                f"| {variant.name} | {shown} | {fmt([x['final_ise'] for x in m])} | "
+                f"{ratio} | {fmt([x['final_settle_s'] for x in m])} | "
+                f"{fmt([x['learning_peak_N'] for x in m])} | "
+                f"{sum(x['trips'] for x in m)} | {fmt([x['winding_C'] for x in m])} |")
     lines += ["", "## What each does, from the numbers", ""]
     for variant in study.variants:
         parts = []
@@ -319,21 +295,21 @@ def markdown(study: RealismStudy, records: list[dict], *, command: str) -> str:
                 continue
 
             def median(key: str, table: dict, seeds=pairs) -> float:
-                return _stats([table[s][key] for s in seeds])[0]
+                return summary([table[s][key] for s in seeds])["median"]
 
-            ratio = _stats([runs[s]["final_ise"] / paper[s]["final_ise"] for s in pairs])[0]
+            ratio = summary([runs[s]["final_ise"] / paper[s]["final_ise"] for s in pairs])["median"]
             where = obj if obj == base else f"{obj} (against {base})"
-            text = (f"on {where} the tuned ISE is ×{_num(ratio)} the paper plant's, settle "
-                    f"{_num(median('final_settle_s', runs))} s against "
-                    f"{_num(median('final_settle_s', paper))} s, learning peak "
-                    f"{_num(median('learning_peak_N', runs))} N against "
-                    f"{_num(median('learning_peak_N', paper))} N")
+            text = (f"on {where} the tuned ISE is ×{num(ratio)} the paper plant's, settle "
+                    f"{num(median('final_settle_s', runs))} s against "
+                    f"{num(median('final_settle_s', paper))} s, learning peak "
+                    f"{num(median('learning_peak_N', runs))} N against "
+                    f"{num(median('learning_peak_N', paper))} N")
             trips = sum(runs[s]["trips"] for s in pairs)
             if trips:
                 text += f", {trips} force-limit trips in learning"
             winding = median("winding_C", runs)
             if not math.isnan(winding):
-                text += f", the winding at {_num(winding)} °C after the measured cycle"
+                text += f", the winding at {num(winding)} °C after the measured cycle"
                 if winding > INSULATION_CLASS_F:
                     text += (f" (past the {INSULATION_CLASS_F:g} °C of class-F insulation: "
                              "this motor would burn out)")
