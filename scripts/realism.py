@@ -24,7 +24,7 @@ from pathlib import Path
 
 from pso_mujoco.cliargs import ExitParser, positive_int
 from pso_mujoco.studies.realism import RealismStudy, markdown, write_page
-from pso_mujoco.studies.runner import BACKENDS, StudyError, load_records, run_study, validate
+from pso_mujoco.studies.runner import BACKENDS, StudyError, run_study, stored_result
 
 ROOT = Path(__file__).resolve().parent.parent
 PROG = "realism.py"
@@ -81,13 +81,7 @@ def main(argv: list[str] | None = None) -> Path | None:
             out = ROOT / "studies" / "realism"
     try:
         if args.report_only:
-            runs = validate(study, out=None)
-            found = load_records(out, runs)
-            missing = [r for r in runs if r.key not in found]
-            if missing:
-                raise StudyError(f"--report-only: {len(missing)} of {len(runs)} runs have no "
-                                 f"result in {out}; run without --report-only to finish them")
-            records = [found[r.key] for r in runs]
+            records = stored_result(study, out).records
         else:
             result = run_study(study, out=out, backend=args.backend, workers=args.workers,
                                address=args.address, progress=not args.no_progress,

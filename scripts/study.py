@@ -39,9 +39,8 @@ from pso_mujoco.studies.runner import (
     Study,
     StudyError,
     StudyResult,
-    load_records,
     run_study,
-    validate,
+    stored_result,
 )
 from pso_mujoco.studies.scenarios import SCENARIOS
 from pso_mujoco.tune.tuners import TUNERS
@@ -120,15 +119,7 @@ def study_from(args) -> Study:
 
 
 def report_only(study, out: Path, command: str, docs: Path | None) -> StudyResult:
-    runs = validate(study, out=None)
-    found = load_records(out, runs)
-    missing = [c for c in runs if c.key not in found]
-    if missing:
-        raise StudyError(f"--report-only: {len(missing)} of {len(runs)} runs have no result in "
-                         f"{out}; run without --report-only to finish them")
-    records = [found[c.key] for c in runs]
-    result = StudyResult(study=study, out=out, records=records, reused=len(records), ran=0,
-                         failed=sum(r["status"] != "ok" for r in records), wall=0.0)
+    result = stored_result(study, out)
     result.files = study.write_outputs(result, command=command, docs=docs)
     return result
 

@@ -87,7 +87,7 @@ from pso_mujoco.tune.tuners import TUNERS
 __all__ = ["BACKENDS", "MODES", "NO_TUNER", "PLANTS", "SCHEMA", "Definition", "Grid", "Run",
            "RunConfig", "Study", "StudyError", "StudyResult", "canonical_json", "check_backend",
            "execute", "expand", "load_records", "load_sessions", "record_session",
-           "run_study", "simulate", "sweep", "validate"]
+           "run_study", "simulate", "stored_result", "sweep", "validate"]
 
 SCHEMA = 1  # the run record's layout: part of every key
 PLANTS = ("mujoco", "toy")
@@ -800,6 +800,20 @@ def sweep(study: Definition, runs: list[Run], *, out: Path, backend: str = "loca
                          "ran": result.ran, "failed": result.failed, "wall_s": result.wall,
                          "load_before": load_before, "load_after": os.getloadavg()[0]})
     return result
+
+
+def stored_result(study: Definition, out: Path) -> StudyResult:
+    """The result of ``study`` from the runs stored in ``out``, simulating nothing (a
+    ``--report-only``); StudyError, one line, if any run has no stored result."""
+    runs = validate(study, out=None)
+    found = load_records(Path(out), runs)
+    missing = [c for c in runs if c.key not in found]
+    if missing:
+        raise StudyError(f"--report-only: {len(missing)} of {len(runs)} runs have no result in "
+                         f"{out}; run without --report-only to finish them")
+    records = [found[c.key] for c in runs]
+    return StudyResult(study=study, out=Path(out), records=records, reused=len(records), ran=0,
+                       failed=sum(r["status"] != "ok" for r in records), wall=0.0)
 
 
 def run_study(study: Definition, *, out: Path, backend: str = "local", workers: int = 2,
