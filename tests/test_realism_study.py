@@ -37,20 +37,20 @@ def test_every_default_variant_reads_and_is_a_definition():
     assert all(isinstance(r, Run) for r in runs)
     assert len({r.key for r in runs}) == len(runs)
     # the paper's plant runs on every object a variant is paired with, once per seed
-    paper = [r for r in runs if r.variant == "paper"]
-    assert {r.object for r in paper} == {o for v in VARIANTS for o in v.baseline}
-    assert len(runs) == len(study.seeds) * (len({r.object for r in paper})
+    paper = [r for r in runs if not r.plant_text and r.scenario.name != "gel"]
+    assert {r.scenario.name for r in paper} == {o for v in VARIANTS for o in v.baseline}
+    assert len(runs) == len(study.seeds) * (len({r.scenario.name for r in paper})
                                             + sum(len(v.objects) for v in VARIANTS))
 
 
 def test_a_run_key_follows_the_plant_files_text(tmp_path):
     study = _study(tmp_path)
-    before = {r.label: r.key for r in study.runs()}
+    before = {bool(r.plant_text): r.key for r in study.runs()}
     plant = tmp_path / "limit.toml"
     plant.write_text(plant.read_text().replace('current_limit = "5 A"', 'current_limit = "4 A"'))
-    after = {r.label: r.key for r in study.runs()}
-    assert before["paper nominal seed 0"] == after["paper nominal seed 0"]
-    assert before["limit nominal seed 0"] != after["limit nominal seed 0"]
+    after = {bool(r.plant_text): r.key for r in study.runs()}
+    assert before[False] == after[False]  # the paper's plant
+    assert before[True] != after[True]  # the limited one
 
 
 def test_bad_input_is_one_line_before_any_run(tmp_path):
@@ -78,10 +78,11 @@ def test_a_tiny_study_measures_each_variant_against_the_paper(tmp_path):
     result = run_study(study, out=tmp_path / "out", workers=1, progress=False,
                        stream=io.StringIO(), docs=tmp_path / "realism.md")
     assert result.failed == 0 and result.ran == 2
-    by = {r["config"]["variant"]: r["metrics"] for r in result.records}
+    by = {"limit" if "plant_file" in r["config"] else "paper": r["metrics"]
+          for r in result.records}
     assert set(by) == {"paper", "limit"}
     for metrics in by.values():
-        assert set(metrics) == set(realism.METRICS)
+        assert set(realism.METRICS) <= set(metrics)
         assert 0 < metrics["final_ise"] < math.inf and metrics["sim_s"] > 0
         assert math.isnan(metrics["winding_C"])  # no heating in either
     assert by["limit"]["final_ise"] != by["paper"]["final_ise"]  # the limit changes the run

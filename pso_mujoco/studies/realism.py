@@ -2,11 +2,12 @@
 
 Every *variant* is a plant file (:mod:`pso_mujoco.model.plantfile`; the ones of
 ``docs/realism.md`` are in ``examples/realism/``) or the paper's plant, gripping one or
-more objects. A run (:class:`RealismRun`) tunes the hybrid controller online by PSO on
-that plant and object, from its seed, then measures one recorded cycle with the best
-parameters: the tuned ISE, the settle time (:func:`~pso_mujoco.studies.measure.settle_time`),
-the learning's peak force and trips, and the winding temperature at the end where the
-plant heats. Each run's key hashes the plant file's text, so an edited file is new runs.
+more objects. Each run is the study runner's own (:class:`~pso_mujoco.studies.runner.RunConfig`
+with the plant file's text, run by :func:`~pso_mujoco.studies.runner.execute`): the hybrid
+controller tuned online by PSO on that plant and object, then one recorded cycle with the
+best: the tuned ISE, the settle time, the learning's peak force and trips, and the
+winding's temperature where the plant heats. Each key hashes the plant file's text, so an
+edited file is new runs.
 
 :class:`RealismStudy` is a :class:`~pso_mujoco.studies.runner.Definition`: local or Ray,
 resumable, like every study; its page is ``docs/realism.md``
@@ -18,34 +19,20 @@ Pure: imports no mujoco until a run runs.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from pso_mujoco.model.params import DEFAULT_DRIVE, INSULATION_CLASS_F, TABLE_I
-from pso_mujoco.studies.runner import StudyError, run_key
+from pso_mujoco.studies.runner import RunConfig, StudyError, execute
+from pso_mujoco.studies.scenarios import SCENARIOS
 from pso_mujoco.studies.tables import fmt, num, summary
 
-__all__ = ["METRICS", "SCHEMA", "VARIANTS", "RealismRun", "RealismStudy", "Variant",
-           "execute", "markdown", "write_page"]
+__all__ = ["METRICS", "VARIANTS", "RealismStudy", "Variant", "markdown", "write_page"]
 
-SCHEMA = 1  # the realism run's layout: part of every key
-
-#: A run's measures, with their units.
-METRICS = {
-    "final_ise": "N²·s, hold ISE of the measured cycle with the tuned best",
-    "final_settle_s": "s, settle time of the measured cycle (2 %, from the close command)",
-    "final_peak_N": "N, peak force of the measured cycle",
-    "learning_peak_N": "N, peak load-cell reading over the learning cycles",
-    "trips": "force-limit trips in learning",
-    "failures": "learning cycles that scored 0",
-    "winding_C": "°C, the winding's temperature after the measured cycle (nan: no heating)",
-    "sim_s": "s of simulation",
-}
+#: The runner's metrics the page reads (pso_mujoco.studies.tables.METRICS has their units).
+METRICS = ("final_ise", "final_settle_s", "learning_peak_N", "trips", "winding_C")
 
 
 @dataclass(frozen=True)
@@ -76,71 +63,6 @@ class Variant:
         except OSError as error:
             raise StudyError(f"variant {self.name!r}: cannot read the plant file "
                              f"{self.plant!r}: {error.strerror or error}") from None
-
-
-@dataclass(frozen=True)
-class RealismRun:
-    """One variant on one object from one seed (a :class:`~pso_mujoco.studies.runner.Run`).
-    It carries the plant file's text (the key follows the file's content, and a worker on
-    another machine needs no copy of the file)."""
-
-    variant: str
-    plant: str  # the plant file's path as given ("" : the paper's plant): its name
-    plant_text: str  # the file's text ("" : the paper's plant)
-    object: str
-    seed: int
-    iterations: int
-    particles: int
-
-    def as_dict(self) -> dict:
-        return {"study": "realism", "schema": SCHEMA, **dataclasses.asdict(self)}
-
-    @property
-    def key(self) -> str:
-        return run_key(self)
-
-    @property
-    def label(self) -> str:
-        return f"{self.variant} {self.object} seed {self.seed}"
-
-    def columns(self) -> dict:
-        return {"key": self.key, "variant": self.variant, "object": self.object,
-                "seed": self.seed, "iterations": self.iterations, "particles": self.particles,
-                "plant": self.plant}
-
-
-def execute(run: RealismRun) -> dict:
-    """The run function: tune online on the run's plant and object, measure the best."""
-    from pso_mujoco.control.laws import ControllerConfig
-    from pso_mujoco.evaluate.online import InStepEvaluator
-    from pso_mujoco.model.plant import Plant
-    from pso_mujoco.model.plantfile import PlantSpec, parse_plant
-    from pso_mujoco.studies.measure import learn, measured_cycle
-    from pso_mujoco.tune.pso import PSOConfig
-    from pso_mujoco.tune.tuner import TunerConfig
-
-    spec = parse_plant(run.plant_text, source=run.plant) if run.plant else PlantSpec()
-    obj = spec.object(run.object) or run.object
-    rng = np.random.default_rng(run.seed)
-    controller = ControllerConfig.for_plant(spec.motor, spec.drive)
-    pso = PSOConfig(particles=run.particles, iterations=run.iterations, log_space=True)
-    with Plant.make(object=obj, **spec.scene_options()) as plant, \
-            InStepEvaluator(plant=plant, rng=rng, controller=controller) as evaluator:
-        tuner, learning = learn(evaluator, rng=rng, config=TunerConfig(pso=pso),
-                                iterations=run.iterations)
-        if tuner.best is None:
-            final = {"ise": math.inf, "settle": math.inf, "peak": math.nan}
-        else:
-            final = measured_cycle(evaluator, tuner.best, keep_trace=False)
-        winding = plant.winding_temperature if spec.thermal is not None else math.nan
-        sim = evaluator.time
-    return {"metrics": {"final_ise": float(final["ise"]),
-                        "final_settle_s": float(final["settle"]),
-                        "final_peak_N": float(final["peak"]),
-                        "learning_peak_N": float(learning["peak"]),
-                        "trips": int(learning["trips"]), "failures": int(learning["failures"]),
-                        "winding_C": float(winding), "sim_s": float(sim)},
-            "best": learning["best"], "curve": learning["curve"]}
 
 
 #: The variants of docs/realism.md: each a plant file of examples/realism/ (relative to the
@@ -198,7 +120,7 @@ class RealismStudy:
         return Variant(name="paper", plant="", objects=objects,
                        description="the paper's plant (Table I, ideal 50 mm screw, 24 V)")
 
-    def runs(self) -> list[RealismRun]:
+    def runs(self) -> list[RunConfig]:
         if not self.variants:
             raise StudyError(f"empty grid: study {self.name!r} has no variants")
         if not self.seeds:
@@ -207,30 +129,32 @@ class RealismStudy:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise StudyError(f"{name} must be an int >= 1, got {value!r}")
-        from pso_mujoco.model.params import OBJECTS, _unknown_name_message
-        from pso_mujoco.model.plantfile import PlantSpec, parse_plant
+        from pso_mujoco.model.params import _unknown_name_message
+        from pso_mujoco.model.plantfile import parse_plant
 
         runs = []
         for variant in (self.paper, *self.variants):
             text = variant.text(self.root)
-            try:  # a bad file is one line before any run starts
-                spec = parse_plant(text, source=variant.plant) if text else PlantSpec()
-            except ValueError as error:
-                raise StudyError(str(error)) from None
+            if text:
+                try:  # a bad file is one line before any run starts
+                    parse_plant(text, source=variant.plant)
+                except ValueError as error:
+                    raise StudyError(str(error)) from None
             for obj in variant.objects:
-                if obj not in OBJECTS and spec.object(obj) is None:
+                if obj not in SCENARIOS:
                     raise StudyError(_unknown_name_message(
-                        f"object of variant {variant.name!r}", obj,
-                        (*OBJECTS, *spec.object_names)))
+                        f"object of variant {variant.name!r}", obj, SCENARIOS))
                 for seed in self.seeds:
-                    runs.append(RealismRun(variant=variant.name, plant=variant.plant,
-                                           plant_text=text, object=obj, seed=seed,
-                                           iterations=self.iterations,
-                                           particles=self.particles))
+                    runs.append(RunConfig(scenario=SCENARIOS[obj], tuner="pso",
+                                          controller="hybrid", seed=seed,
+                                          iterations=self.iterations,
+                                          particles=self.particles,
+                                          plant_file=variant.plant if text else "",
+                                          plant_text=text))
         return runs
 
     @property
-    def run_function(self) -> Callable[[RealismRun], dict]:
+    def run_function(self) -> Callable[[RunConfig], dict]:
         return execute
 
     def write_outputs(self, result, *, command: str, docs: Path | None) -> dict[str, Path]:
@@ -250,10 +174,12 @@ def markdown(study: RealismStudy, records: list[dict], *, command: str) -> str:
         raise StudyError(f"{len(failed)} of {len(records)} realism runs failed (first: "
                          f"{failed[0]['label']}: {failed[0]['error']}); rerun the same "
                          "command to retry them")
+    names = {(v.plant, o): v.name for v in (study.paper, *study.variants) for o in v.objects}
     by = {}
     for r in records:
         c = r["config"]
-        by.setdefault((c["variant"], c["object"]), {})[c["seed"]] = r["metrics"]
+        variant = names[(c.get("plant_file", ""), c["scenario"]["name"])]
+        by.setdefault((variant, c["scenario"]["name"]), {})[c["seed"]] = r["metrics"]
     lines = [
         "# Hardware realism: what each feature does to the paper's controller", "",
         f"Generated by `{command}`; do not edit by hand.", "",

@@ -255,7 +255,8 @@ class RunConfig:
 
     @property
     def label(self) -> str:
-        return f"{self.scenario.name} {self.tuner} {self.controller} seed {self.seed}"
+        plant = f" on {self.plant_file}" if self.plant_text else ""
+        return f"{self.scenario.name} {self.tuner} {self.controller} seed {self.seed}{plant}"
 
     def columns(self) -> dict:
         """The configuration as flat table columns."""
@@ -435,14 +436,15 @@ def _streams(config: RunConfig) -> tuple[np.random.Generator, ...]:
 
 @contextlib.contextmanager
 def _evaluator(config: RunConfig, noise: np.random.Generator, faults: np.random.Generator
-               ) -> Iterator[tuple[object, float, object]]:
-    """(evaluator, floor N²·s, fault injector or None) for the run's plant and mode."""
+               ) -> Iterator[tuple[object, float, object, Callable[[], float]]]:
+    """(evaluator, floor N²·s, fault injector or None, the winding's temperature °C now:
+    nan without motor heating) for the run's plant and mode."""
     s, c = config.scenario, config.study_controller
     if config.plant == "toy":
         from pso_mujoco.studies.toy import ToyRig
 
         yield (ToyRig(stiffness=s.first_object.stiffness, law=c.law, bang_bang=c.bang_bang),
-               ToyRig.floor(s.final_object.stiffness), None)
+               ToyRig.floor(s.final_object.stiffness), None, _no_winding)
         return
     spec = _plant_spec(config.plant_file, config.plant_text)
     controller = ControllerConfig.for_plant(spec.motor, spec.drive, bang_bang=c.bang_bang)
@@ -460,7 +462,7 @@ def _evaluator(config: RunConfig, noise: np.random.Generator, faults: np.random.
         with BatchEvaluator(object=s.object, controller=controller, law=c.law,
                             sensors=sensors, rng=noise, warm_up=warm_up,
                             plant=spec if config.plant_text else None) as evaluator:
-            yield evaluator, floor, None
+            yield evaluator, floor, None, _no_winding  # batch: many plants, not one winding
         return
     from pso_mujoco.evaluate.faults import FaultInjector
     from pso_mujoco.evaluate.online import InStepEvaluator
@@ -470,7 +472,12 @@ def _evaluator(config: RunConfig, noise: np.random.Generator, faults: np.random.
     with Plant.make(object=s.object, **spec.scene_options()) as plant, \
             InStepEvaluator(plant=plant, rng=noise, controller=controller, law=c.law,
                             sensors=sensors, faults=injector) as evaluator:
-        yield evaluator, floor, injector
+        yield evaluator, floor, injector, (
+            (lambda: plant.winding_temperature) if spec.thermal is not None else _no_winding)
+
+
+def _no_winding() -> float:
+    return math.nan
 
 
 def _number(value) -> float:
@@ -484,7 +491,7 @@ def simulate(config: RunConfig) -> dict:
     cycles: list[CycleResult] = []
     change_cycle = None
     reports = []
-    with _evaluator(config, noise, fault_rng) as (evaluator, floor, injector):
+    with _evaluator(config, noise, fault_rng) as (evaluator, floor, injector, winding):
         if c.tuned:
             pso = PSOConfig(particles=config.particles, iterations=config.iterations,
                             log_space=config.log_space)
@@ -510,6 +517,7 @@ def simulate(config: RunConfig) -> dict:
             final = measured_cycle(evaluator, best, keep_trace=False)
         sim_time = evaluator.time
         recoveries = len(evaluator.recoveries)
+        winding_c = winding()
     curve = [r.best_cost for r in reports]
     change = s.change_iteration(config.iterations) if reports else None
     after = reports[change - 1:] if change else []
@@ -533,6 +541,7 @@ def simulate(config: RunConfig) -> dict:
         "forgot_at": forgot[0] if forgot else math.nan,
         "cycles": len(cycles),
         "sim_s": float(sim_time),
+        "winding_C": float(winding_c),
         "best": "" if best is None else ";".join(
             f"{n}={v:.6g}" for n, v in zip(names, best.as_tuple(), strict=True)),
     }

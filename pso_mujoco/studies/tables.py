@@ -54,6 +54,7 @@ METRICS = {
     "forgot_at": "iteration after the change at which memories were cleared",
     "cycles": "learning grip cycles run",
     "sim_s": "s of simulation",
+    "winding_C": "°C, the winding after the measured cycle (nan: no motor heating)",
     "best": "the best parameters, name=value;...",
 }
 
