@@ -21,16 +21,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from pso_mujoco.studies.runner import StudyError, canonical_json, run_key
+from pso_mujoco.studies.runner import RECORD_FIELDS, StudyError, canonical_json, run_key
 from pso_mujoco.tune.pso import PSOConfig
 
-__all__ = ["RUNNER_FIELDS", "SCHEMA", "ReproductionRun", "ReproductionStudy", "Settings",
+__all__ = ["SCHEMA", "ReproductionRun", "ReproductionStudy", "Settings",
            "Task", "execute", "results_of", "tasks_for"]
 
 SCHEMA = 1  # the reproduction run's layout: part of every key
-
-#: The fields the runner adds to a run's own output in its record.
-RUNNER_FIELDS = ("schema", "key", "config", "label", "status", "error", "traceback", "wall_s")
 
 
 @dataclass(frozen=True)
@@ -123,7 +120,7 @@ def results_of(records: list[dict]) -> list[dict]:
                          f"{failed[0]['label']}: {failed[0]['error']}); rerun the same "
                          "command to retry them")
     return [json.loads(canonical_json(
-        {**{k: v for k, v in r.items() if k not in RUNNER_FIELDS}, "wall": r["wall_s"]}))
+        {**{k: v for k, v in r.items() if k not in RECORD_FIELDS}, "wall": r["wall_s"]}))
         for r in records]
 
 

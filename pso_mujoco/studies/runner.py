@@ -84,12 +84,14 @@ from pso_mujoco.tune.pso import PSOConfig
 from pso_mujoco.tune.tuner import OnlineTuner, TunerConfig
 from pso_mujoco.tune.tuners import TUNERS
 
-__all__ = ["BACKENDS", "MODES", "NO_TUNER", "PLANTS", "SCHEMA", "Definition", "Grid", "Run",
-           "RunConfig", "Study", "StudyError", "StudyResult", "canonical_json", "check_backend",
-           "execute", "expand", "load_records", "load_sessions", "record_session",
+__all__ = ["BACKENDS", "MODES", "NO_TUNER", "PLANTS", "RECORD_FIELDS", "SCHEMA", "Definition",
+           "Grid", "Run", "RunConfig", "Study", "StudyError", "StudyResult", "canonical_json",
+           "check_backend", "execute", "expand", "load_records", "load_sessions", "record_session",
            "run_study", "simulate", "stored_result", "sweep", "validate"]
 
 SCHEMA = 1  # the run record's layout: part of every key
+#: The fields the runner puts in a run's record around what the run function returned.
+RECORD_FIELDS = ("schema", "key", "config", "label", "status", "error", "traceback", "wall_s")
 PLANTS = ("mujoco", "toy")
 MODES = ("online", "batch")
 BACKENDS = ("local", "ray")
