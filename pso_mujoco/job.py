@@ -34,6 +34,7 @@ from pso_mujoco.control.sensors import SensorModel
 from pso_mujoco.control.types import NOMINAL_OPTIMUM, CycleResult, ImpedanceParams, Params, Trace
 from pso_mujoco.control.userlaw import batch_refusal, has_vector_form, job_controller
 from pso_mujoco.evaluate.faults import Fault, FaultInjector, check_faults, objects_seen
+from pso_mujoco.evaluate.metrics import best_iteration, settle_time, speed_limited_floor
 from pso_mujoco.evaluate.native_control import CONTROL_CODES
 from pso_mujoco.evaluate.online import InStepEvaluator
 from pso_mujoco.evaluate.protocol import MODES, Evaluator
@@ -50,7 +51,6 @@ from pso_mujoco.model.plant import Plant
 from pso_mujoco.model.plantfile import PlantSpec, load_plant
 from pso_mujoco.model.scene import resolve_object
 from pso_mujoco.provenance import versions
-from pso_mujoco.studies.measure import settle_time, speed_limited_floor
 from pso_mujoco.tune.pso import PSOConfig
 from pso_mujoco.tune.tuner import IterationReport, OnlineTuner, TunerConfig
 from pso_mujoco.tune.tuners import TUNERS
@@ -576,11 +576,6 @@ def summary(result: JobResult, *, video: str | None, figure: str | None,
     config = result.config
     obj = config.resolved_object
     best_ise = [r.best_cost for r in result.reports]
-    finite = [i for i, value in enumerate(best_ise) if math.isfinite(value)]
-    best_iteration = None
-    if finite:
-        final_best = best_ise[finite[-1]]
-        best_iteration = next(i for i in finite if best_ise[i] == final_best) + 1
     return {
         "object": config.label,
         "stiffness_N_per_m": _finite_or_none(obj.stiffness),
@@ -597,7 +592,7 @@ def summary(result: JobResult, *, video: str | None, figure: str | None,
                     "stiffness_N_per_m": _finite_or_none(config.resolved_change.stiffness),
                     "adaptive": config.adapt}),
         "best": best_dict(result.best, config.resolved_controller.law.parameters),
-        "best_iteration": best_iteration,
+        "best_iteration": best_iteration(best_ise),
         "best_ise_per_iteration": [_finite_or_none(v) for v in best_ise],
         "final": {"object": config.final_object.name,
                   "stiffness_N_per_m": _finite_or_none(config.final_object.stiffness),

@@ -24,9 +24,9 @@ from pso_mujoco.control.baselines import (
     TimeOptimal,
     TimeOptimalParams,
 )
+from pso_mujoco.evaluate.metrics import speed_limited_floor
 from pso_mujoco.model.params import DEFAULT_DRIVE, TABLE_I, object_params
 from pso_mujoco.studies.controllers import CONTROLLERS, controller
-from pso_mujoco.studies.measure import speed_limited_floor
 
 #: Stated factors: the time-optimal reference's hold ISE over the floor, ideal sensors.
 #: Measured 1.05 (soft: its spring slows the jaw 7 % at 10 N), 1.01 (nominal), 1.08 (hard:

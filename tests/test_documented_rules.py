@@ -3,8 +3,10 @@
 * The job summary's ``best_iteration`` is the first iteration (numbered from 1) at which
   the final best ISE was reached: ``best_ise_per_iteration`` may stay at that value for
   several iterations, or rise and come back after a re-evaluation; it names the first.
-  (The study runner's ``found_iteration`` is another rule: the last iteration that bettered
-  the previous best by more than FOUND_TOLERANCE; tested here too, beside it.)
+  The study runner's records use the same rule (``evaluate.metrics.best_iteration``).
+  (The reproduction's ``found``, ``last_gain_iteration``, the paper's Fig. 4 reading, is
+  another rule: the last iteration that bettered the previous best by more than
+  FOUND_TOLERANCE; tested here too, beside it.)
 * The PSO keeps the older personal and global best on ties (strict '<',
   ``ParticleSwarm._remember``): a later particle that only equals a memory does not replace it.
 """
@@ -18,8 +20,8 @@ import numpy as np
 import pytest
 
 from pso_mujoco.control.types import ImpedanceParams
+from pso_mujoco.evaluate.metrics import FOUND_TOLERANCE, last_gain_iteration
 from pso_mujoco.job import JobConfig, JobResult, summary
-from pso_mujoco.studies.measure import FOUND_TOLERANCE, found_iteration
 from pso_mujoco.tune.pso import ParticleSwarm, PSOConfig
 
 INF = math.inf
@@ -67,8 +69,8 @@ def test_best_iteration_is_null_without_a_finite_best(curve):
     ([1.0, 0.5, 0.8, 0.8], 2),  # a rise is no improvement: where best_iteration says 3
     ([1.0], 1),
 ])
-def test_found_iteration_is_the_last_improvement_beyond_the_tolerance(curve, expected):
-    assert found_iteration(curve) == expected
+def test_last_gain_iteration_is_the_last_improvement_beyond_the_tolerance(curve, expected):
+    assert last_gain_iteration(curve) == expected
 
 
 # --- the PSO's tie rule ---------------------------------------------------------------------

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from pso_mujoco.control.cycle import GripCycle
+from pso_mujoco.evaluate.metrics import SETTLE_TOLERANCE, last_gain_iteration, settle_time
 from pso_mujoco.studies import reproduction
-from pso_mujoco.studies.measure import SETTLE_TOLERANCE, found_iteration, settle_time
 
 SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "reproduce_paper.py"
 
@@ -80,10 +80,10 @@ def test_the_report_has_its_figures_and_the_commands(report):
     assert "(--quick)" in text, "a smoke run says it is one"
 
 
-def test_found_iteration_is_the_last_gain_above_the_tolerance():
-    assert found_iteration([1.0, 0.5, 0.499, 0.3, 0.2999]) == 4
-    assert found_iteration([1.0, 1.0, 1.0]) == 1
-    assert found_iteration([math.inf, 2.0, 1.0]) == 3
+def test_last_gain_iteration_is_the_last_gain_above_the_tolerance():
+    assert last_gain_iteration([1.0, 0.5, 0.499, 0.3, 0.2999]) == 4
+    assert last_gain_iteration([1.0, 1.0, 1.0]) == 1
+    assert last_gain_iteration([math.inf, 2.0, 1.0]) == 3
 
 
 def _ticks(force: np.ndarray, *, before: int, command: float, h: float):

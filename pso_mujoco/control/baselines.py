@@ -21,7 +21,7 @@ floor of the hold ISE. The derivation:
   with the jaw closing at (nearly) its top speed v_max (the bang-bang closed it at full
   voltage). The spring's force can rise no faster than K·v_max, so e(t) ≥ e0 − K v_max t
   and ∫e² dt ≥ e0³/(3 K v_max): the speed-limited floor
-  (:func:`pso_mujoco.studies.measure.speed_limited_floor`; soft 0.286, nominal 0.057, hard
+  (:func:`pso_mujoco.evaluate.metrics.speed_limited_floor`; soft 0.286, nominal 0.057, hard
   0.0114 N²·s at 24 V). The floor is reached by keeping the full voltage until the force
   is at the command and holding it exactly there from then on: the time-optimal control
   is bang-bang with one switch, then a servo.

@@ -28,9 +28,9 @@ from scipy import signal
 
 from pso_mujoco.atomic import atomic_output
 from pso_mujoco.control.servo import closed_loop, design_servo, motor_speed, plant_matrices
+from pso_mujoco.evaluate.metrics import speed_limited_floor
 from pso_mujoco.model.params import OBJECTS, SPRING_PAD_MASS, ObjectParams
 from pso_mujoco.model.plantfile import PlantSpec
-from pso_mujoco.studies.measure import speed_limited_floor
 
 __all__ = ["derived", "export", "linearised", "report_lines", "spring_objects"]
 

@@ -6,8 +6,9 @@ adaptive tuner after the same change (Fig. 6), and 1000 → 5000 as an extra row
 learning with and without bang-bang (safety); log against linear search space; on the
 paper's plant, the direct form and the MuJoCo supply too. :func:`run_task` measures one
 task on any :class:`~pso_mujoco.evaluate.protocol.Evaluator` with
-:mod:`pso_mujoco.studies.measure`; the study runner runs every task of :class:`Settings`
-(:class:`~pso_mujoco.studies.reproduction_study.ReproductionStudy`); :func:`write_report`
+:mod:`pso_mujoco.studies.measure` and :mod:`pso_mujoco.evaluate.metrics`; the study runner
+runs every task of :class:`Settings` (:class:`~pso_mujoco.studies.reproduction_study.
+ReproductionStudy`, the one module above this one); :func:`write_report`
 writes ``reproduction.md`` and its figures. ``scripts/study.py --suite reproduction`` and
 ``scripts/reproduce_paper.py`` are its command lines.
 """
@@ -22,13 +23,14 @@ import os
 import platform
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pso_mujoco.control import ControllerConfig, Impedance
 from pso_mujoco.control.cycle import GripCycle
-from pso_mujoco.evaluate.online import InStepEvaluator
+from pso_mujoco.evaluate.metrics import FOUND_TOLERANCE, SETTLE_TOLERANCE
 from pso_mujoco.evaluate.paper import (
     DEFAULT_FORM,
     PaperEvaluator,
@@ -45,16 +47,9 @@ from pso_mujoco.model.paper_plant import (
     paper_equivalent_motor,
 )
 from pso_mujoco.model.params import DEFAULT_DRIVE, TABLE_I, object_params
-from pso_mujoco.model.plant import Plant
 from pso_mujoco.provenance import versions_line
-from pso_mujoco.studies.measure import (
-    FOUND_TOLERANCE,
-    SETTLE_TOLERANCE,
-    adapt,
-    learn,
-    measured_cycle,
-)
-from pso_mujoco.studies.reproduction_study import Settings, Task, tasks_for
+from pso_mujoco.studies.measure import adapt, learn, measured_cycle
+from pso_mujoco.tune.pso import PSOConfig
 from pso_mujoco.tune.tuner import TunerConfig
 
 __all__ = ["CHANGES", "PAPER_SAYS", "PLANTS", "Settings", "Task", "claims", "choices_table",
@@ -79,6 +74,45 @@ PAPER_SAYS = {
 }
 
 
+# --- the tasks and their budget ------------------------------------------------------------
+@dataclass(frozen=True)
+class Settings:
+    """How much the reproduction runs, and where its report goes."""
+
+    seeds: int = 10
+    iterations: int = 12  # PSO iterations of each learning run (the paper's 12)
+    particles: int = 24  # the paper's 24
+    # Iterations the adaptive tuner keeps learning after a change: measured, the re-tuned
+    # best is within 1 % of its 12-iteration value after 4 to 5 on the paper's plant.
+    adapt_iterations: int = 8
+    processes: int = 2
+    out: Path | None = Path("docs")  # None: write nothing (a --quick run without --out)
+    quick: bool = False
+
+    @property
+    def pso(self) -> PSOConfig:
+        return PSOConfig(particles=self.particles, iterations=self.iterations, log_space=True)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of the reproduction: a plant, a variant of its settings, a seed."""
+
+    plant: str  # "paper" or "mujoco"
+    variant: str  # "main", "direct", "no_bang_bang", "linear", "supply_24"
+    seed: int
+
+
+def tasks_for(settings: Settings) -> list[Task]:
+    """Every task, the longest first (so the workers end together)."""
+    plan = [("mujoco", "main"), ("mujoco", "no_bang_bang"), ("mujoco", "linear"),
+            ("paper", "main"), ("paper", "direct"), ("paper", "no_bang_bang"),
+            ("paper", "linear"), ("paper", "supply_24")]
+    return [Task(plant=p, variant=v, seed=seed) for p, v in plan
+            for seed in range(settings.seeds)]
+
+
+
 # --- one plant, one evaluator --------------------------------------------------------------
 @contextlib.contextmanager
 def evaluator(*, plant: str, rng: np.random.Generator, bang_bang: bool = True,
@@ -100,6 +134,9 @@ def evaluator(*, plant: str, rng: np.random.Generator, bang_bang: bool = True,
     config = ControllerConfig(bang_bang=bang_bang,
                               supply_voltage=supply_voltage or DEFAULT_DRIVE.supply_voltage)
     law = Impedance(form=form) if form else Impedance()
+    from pso_mujoco.evaluate.online import InStepEvaluator  # mujoco: only when a run runs
+    from pso_mujoco.model.plant import Plant
+
     with Plant.make(object="nominal") as mujoco_plant, \
             InStepEvaluator(plant=mujoco_plant, rng=rng, controller=config, law=law) as online:
         yield online
@@ -373,7 +410,7 @@ Every number is the **median (IQR, range) over the seeds**. The cost is the hold
 (see `pso_mujoco/control/cycle.py`). *Found at iteration*: the last iteration in which the
 global-best ISE improved by more than {found_tol:.0%}. *Settle time*: from the close command
 (the force command's step) until |e| ≤ {settle_tol:.0%} of the {command:g} N command to the end
-of the cycle (`pso_mujoco/studies/measure.py`; it includes closing the gap, the same for every
+of the cycle (`pso_mujoco/evaluate/metrics.py`; it includes closing the gap, the same for every
 controller; ∞: still outside at the end). The non-adaptive controller is the nominal-tuned best
 frozen; the adaptive one is the same tuner going on for {adapt} iterations after the change
 (it re-runs its best, and clears the swarm's memories when that is more than {degrade:.0%} worse);

@@ -10,7 +10,9 @@ runs on local processes or Ray, resumes, and reports progress like every other s
     python scripts/study.py --suite reproduction             # docs/reproduction.md
     python scripts/reproduce_paper.py                        # the same, its own flags
 
-Pure: imports no mujoco until a run runs or the report is written.
+Pure: imports no mujoco until a run runs or the report is written. It sits above
+:mod:`pso_mujoco.studies.reproduction` (whose :class:`Settings` and :class:`Task` it runs),
+which imports nothing back.
 """
 
 from __future__ import annotations
@@ -21,50 +23,19 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from pso_mujoco.studies.runner import RECORD_FIELDS, StudyError, canonical_json, run_key
-from pso_mujoco.tune.pso import PSOConfig
+from pso_mujoco.studies.reproduction import Settings, Task, run_task, tasks_for, write_report
+from pso_mujoco.studies.runner import (
+    RECORD_FIELDS,
+    StudyError,
+    canonical_json,
+    load_sessions,
+    run_key,
+)
 
 __all__ = ["SCHEMA", "ReproductionRun", "ReproductionStudy", "Settings",
            "Task", "execute", "results_of", "tasks_for"]
 
 SCHEMA = 1  # the reproduction run's layout: part of every key
-
-
-@dataclass(frozen=True)
-class Settings:
-    """How much the reproduction runs, and where its report goes."""
-
-    seeds: int = 10
-    iterations: int = 12  # PSO iterations of each learning run (the paper's 12)
-    particles: int = 24  # the paper's 24
-    # Iterations the adaptive tuner keeps learning after a change: measured, the re-tuned
-    # best is within 1 % of its 12-iteration value after 4 to 5 on the paper's plant.
-    adapt_iterations: int = 8
-    processes: int = 2
-    out: Path | None = Path("docs")  # None: write nothing (a --quick run without --out)
-    quick: bool = False
-
-    @property
-    def pso(self) -> PSOConfig:
-        return PSOConfig(particles=self.particles, iterations=self.iterations, log_space=True)
-
-
-@dataclass(frozen=True)
-class Task:
-    """One run of the reproduction: a plant, a variant of its settings, a seed."""
-
-    plant: str  # "paper" or "mujoco"
-    variant: str  # "main", "direct", "no_bang_bang", "linear", "supply_24"
-    seed: int
-
-
-def tasks_for(settings: Settings) -> list[Task]:
-    """Every task, the longest first (so the workers end together)."""
-    plan = [("mujoco", "main"), ("mujoco", "no_bang_bang"), ("mujoco", "linear"),
-            ("paper", "main"), ("paper", "direct"), ("paper", "no_bang_bang"),
-            ("paper", "linear"), ("paper", "supply_24")]
-    return [Task(plant=p, variant=v, seed=seed) for p, v in plan
-            for seed in range(settings.seeds)]
 
 
 @dataclass(frozen=True)
@@ -102,8 +73,6 @@ class ReproductionRun:
 
 def execute(run: ReproductionRun) -> dict:
     """The run function: one task, as plain data (its wall time is the runner's)."""
-    from pso_mujoco.studies.reproduction import run_task
-
     result = run_task(run.task, run.settings)
     result.pop("wall")
     return result
@@ -148,9 +117,6 @@ class ReproductionStudy:
         """``reproduction.md`` and its figures into ``docs`` (nothing where it is None)."""
         if docs is None:
             return {}
-        from pso_mujoco.studies.reproduction import write_report
-        from pso_mujoco.studies.runner import load_sessions
-
         sessions = load_sessions(result.out) if result.out is not None else []
         settings = dataclasses.replace(self.settings, out=Path(docs))
         path = write_report(results_of(result.records), settings,

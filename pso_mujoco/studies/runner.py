@@ -85,11 +85,12 @@ from pso_mujoco.atomic import atomic_output
 from pso_mujoco.control.laws import ControllerConfig
 from pso_mujoco.control.types import IMPEDANCE_SPACE, NOMINAL_OPTIMUM, CycleResult
 from pso_mujoco.control.userlaw import batch_refusal, has_vector_form
+from pso_mujoco.evaluate.metrics import best_iteration
 from pso_mujoco.interrupt import Terminated, deferred, process_pool, reclaim, stopping
 from pso_mujoco.model.params import _unknown_name_message
 from pso_mujoco.provenance import versions
 from pso_mujoco.studies.controllers import StudyController, study_controller
-from pso_mujoco.studies.measure import found_iteration, measured_cycle
+from pso_mujoco.studies.measure import measured_cycle
 from pso_mujoco.studies.scenarios import (
     SCENARIOS,
     Scenario,
@@ -605,7 +606,7 @@ def simulate(config: RunConfig) -> dict:
         "final_settle_s": float(final["settle"]),
         "final_peak_N": _number(final["peak"]),
         "best_ise": float(best_ise),
-        "found_iteration": found_iteration(curve) if curve else math.nan,
+        "best_iteration": _number(best_iteration(curve)),
         "learning_peak_N": max(r.peak_force for r in cycles) if cycles else math.nan,
         "learning_max_error_N": max(r.max_abs_error for r in cycles) if cycles else math.nan,
         "true_peak_N": injector.peak_force if injector is not None else math.nan,

@@ -27,7 +27,7 @@ the first object: the object changes before iteration ``floor(change_at · itera
 meets the change after its given cycles, before its measured one (the frozen controller).
 
 **The floor** of a scenario (:meth:`Scenario.floor`) is the speed-limited minimum hold
-ISE e0³/(3 K v_max) (:func:`~pso_mujoco.studies.measure.speed_limited_floor`) of the object
+ISE e0³/(3 K v_max) (:func:`~pso_mujoco.evaluate.metrics.speed_limited_floor`) of the object
 the run ends on, at the supply the run ends with (a sag for the whole run lowers v_max and
 raises the floor). For the sponge, K is its small-strain stiffness (596 N/m): the sponge
 stiffens past it, so its floor is an estimate.
@@ -43,6 +43,7 @@ from dataclasses import asdict, dataclass
 from pso_mujoco.control.laws import ControllerConfig
 from pso_mujoco.control.sensors import SensorModel
 from pso_mujoco.evaluate.faults import Fault, check_faults
+from pso_mujoco.evaluate.metrics import speed_limited_floor
 from pso_mujoco.model.params import (
     DEFAULT_DRIVE,
     OBJECTS,
@@ -54,7 +55,6 @@ from pso_mujoco.model.params import (
     check_swap,
     object_params,
 )
-from pso_mujoco.studies.measure import speed_limited_floor
 
 __all__ = ["SCENARIOS", "Scenario", "plant_scenario", "scenario", "split_plant_scenario"]
 

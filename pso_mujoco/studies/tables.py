@@ -44,7 +44,7 @@ METRICS = {
     "final_settle_s": "s, settle time of the measured cycle (2 %)",
     "final_peak_N": "N, peak force of the measured cycle",
     "best_ise": "N²·s, the tuner's best at the end (nan: not tuned)",
-    "found_iteration": "iteration of the last > 1 % improvement of the best",
+    "best_iteration": "iteration the best was found at: the first at the final best ISE",
     "learning_peak_N": "N, peak load-cell reading over the learning cycles",
     "learning_max_error_N": "N, largest |error| over the learning cycles",
     "true_peak_N": "N, peak of the true load cell (fault runs; nan otherwise)",

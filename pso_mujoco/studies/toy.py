@@ -24,8 +24,8 @@ from pso_mujoco.control.laws import (
     force_rise_bound,
 )
 from pso_mujoco.control.types import CycleResult, Recovery, Trace, cycle_failure
+from pso_mujoco.evaluate.metrics import speed_limited_floor
 from pso_mujoco.model.params import OBJECTS, ObjectParams
-from pso_mujoco.studies.measure import speed_limited_floor
 
 __all__ = ["ToyRig"]
 
