@@ -31,12 +31,12 @@ import sys
 from pathlib import Path
 
 from pso_mujoco.cliargs import ExitParser
+from pso_mujoco.evaluate.protocol import MODES
 from pso_mujoco.interrupt import exit_code, stoppable
 from pso_mujoco.studies.controllers import CONTROLLERS
 from pso_mujoco.studies.runner import (
     BACKENDS,
-    MODES,
-    PLANTS,
+    GRID_PLANTS,
     Grid,
     Study,
     StudyError,
@@ -82,7 +82,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=12, help="tuner iterations (12)")
     p.add_argument("--particles", type=int, default=24, help="candidates per iteration (24)")
     p.add_argument("--plant", default="mujoco",
-                   help=f"{', '.join(PLANTS)}, or a plant file (FILE.toml: the MuJoCo plant "
+                   help=f"{', '.join(GRID_PLANTS)}, or a plant file (FILE.toml: the MuJoCo plant "
                         "built from it) (mujoco)")
     p.add_argument("--mode", default="online", help=f"{', '.join(MODES)} (online)")
     p.add_argument("--linear", action="store_true", help="search the box linearly, not log10")
@@ -112,8 +112,8 @@ def study_from(args) -> Study:
             raise StudyError(_unknown_name_message("suite", args.suite, SUITES))
         return SUITES[args.suite]
     seeds = tuple(range(args.first_seed, args.first_seed + args.seeds))
-    # a name of PLANTS, else a plant file (the runner says if it cannot read it)
-    plant, plant_file = (args.plant, None) if args.plant in PLANTS or not (
+    # a name of GRID_PLANTS, else a plant file (the runner says if it cannot read it)
+    plant, plant_file = (args.plant, None) if args.plant in GRID_PLANTS or not (
         args.plant.endswith(".toml") or Path(args.plant).exists()) else ("mujoco", args.plant)
     return Study(name=args.name, grids=(Grid(
         scenarios=args.scenarios, tuners=args.tuners, controllers=args.controllers,

@@ -60,6 +60,9 @@ def test_a_plant_files_object_is_a_scenario_on_that_plant():
     ((f"{GEARMOTOR}:foam",), {"plant_file": os.path.join(ROOT, "examples", "paper.toml")},
      "is on the plant file .*gearmotor.toml; the grid's plant file is .*paper.toml"),
     ((f"{GEARMOTOR}:foam",), {"plant": "toy"}, "is for the MuJoCo plant"),
+    # one registry of plants (evaluate.protocol.PLANTS): the paper's is known, not a grid's
+    (("nominal",), {"plant": "paper"}, "the paper plant runs in the paper's reproduction"),
+    (("nominal",), {"plant": "papr"}, "did you mean 'paper'"),
 ])
 def test_bad_plant_scenarios_are_one_line(scenarios, extra, message):
     with pytest.raises(StudyError, match=message):

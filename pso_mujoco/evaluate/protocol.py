@@ -27,10 +27,17 @@ from pso_mujoco.control.laws import ControllerConfig
 from pso_mujoco.control.types import CycleResult, ParameterSpace, Params, Recovery, Trace
 from pso_mujoco.model.params import ObjectParams
 
-__all__ = ["Evaluator", "MODES"]
+__all__ = ["Evaluator", "MODES", "PLANTS"]
 
-#: The ways the main job evaluates a swarm: one running plant, or mujoco.batch.
+#: The ways a swarm is evaluated (the job's --mode and a study grid's mode): one running
+#: plant, or independent copies (mujoco.batch; in a study, each cycle from a held start).
 MODES = ("online", "batch")
+#: The plants an evaluator runs on, by name (the one registry): the MuJoCo gripper
+#: (:mod:`pso_mujoco.evaluate.online`, :mod:`~pso_mujoco.evaluate.batch`), the paper's
+#: transfer function (:mod:`pso_mujoco.evaluate.paper`) and the pure-numpy toy
+#: (:mod:`pso_mujoco.studies.toy`). A study grid runs on "mujoco" or "toy"; the paper's
+#: reproduction compares "paper" with "mujoco".
+PLANTS = ("mujoco", "paper", "toy")
 
 
 @runtime_checkable

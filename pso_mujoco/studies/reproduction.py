@@ -52,11 +52,12 @@ from pso_mujoco.studies.measure import adapt, learn, measured_cycle
 from pso_mujoco.tune.pso import PSOConfig
 from pso_mujoco.tune.tuner import TunerConfig
 
-__all__ = ["CHANGES", "PAPER_SAYS", "PLANTS", "Settings", "Task", "claims", "choices_table",
+__all__ = ["CHANGES", "COMPARED", "PAPER_SAYS", "Settings", "Task", "claims", "choices_table",
            "evaluator", "facts", "fmt", "median", "plot", "run_task", "select",
            "stats", "tasks_for", "write_report"]
 
-PLANTS = ("paper", "mujoco")
+#: The plants (of evaluate.protocol.PLANTS) the reproduction compares, in report order.
+COMPARED = ("paper", "mujoco")
 CHANGES = ("soft", "hard")  # 1000 → 200 (the paper's change) and 1000 → 5000 (extra)
 #: Supplies tried on the paper's plant to show why it runs at PAPER_SUPPLY_VOLTAGE (V).
 SWEEP_VOLTAGES = (24.0, 12.0, 6.0, 4.0, PAPER_SUPPLY_VOLTAGE, 2.0)
@@ -226,7 +227,7 @@ def claims(results: list[dict]) -> list[dict]:
     rows = []
 
     def per_plant(fn) -> dict[str, str]:
-        return {plant: fn(plant) for plant in PLANTS}
+        return {plant: fn(plant) for plant in COMPARED}
 
     def main(plant):
         return select(results, plant, "main")
@@ -337,7 +338,7 @@ def plot(results: list[dict], out: Path) -> list[str]:
 
     names = []
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=False)
-    for ax, plant in zip(axes, PLANTS, strict=True):
+    for ax, plant in zip(axes, COMPARED, strict=True):
         variants = [("main", "log space, bang-bang (default)"), ("linear", "linear space"),
                     ("no_bang_bang", "no bang-bang")]
         if plant == "paper":
@@ -516,7 +517,7 @@ saves the raw results as JSON and `--report-only FILE` rebuilds this page from t
 
 def seed_rows(results: list[dict]) -> str:
     lines = []
-    for plant in PLANTS:
+    for plant in COMPARED:
         for r in select(results, plant, "main"):
             learning, ch = r["learning"], r["changes"]
             best = ", ".join(_num(x) for x in learning["best"])

@@ -86,6 +86,7 @@ from pso_mujoco.control.laws import ControllerConfig
 from pso_mujoco.control.types import IMPEDANCE_SPACE, NOMINAL_OPTIMUM, CycleResult
 from pso_mujoco.control.userlaw import batch_refusal, has_vector_form
 from pso_mujoco.evaluate.metrics import best_iteration
+from pso_mujoco.evaluate.protocol import MODES, PLANTS
 from pso_mujoco.interrupt import Terminated, deferred, process_pool, reclaim, stopping
 from pso_mujoco.model.params import _unknown_name_message
 from pso_mujoco.provenance import versions
@@ -101,7 +102,7 @@ from pso_mujoco.tune.pso import PSOConfig
 from pso_mujoco.tune.tuner import OnlineTuner, TunerConfig
 from pso_mujoco.tune.tuners import TUNERS
 
-__all__ = ["BACKENDS", "MODES", "NO_TUNER", "PLANTS", "RECORD_FIELDS", "SCHEMA", "Definition",
+__all__ = ["BACKENDS", "GRID_PLANTS", "NO_TUNER", "RECORD_FIELDS", "SCHEMA", "Definition",
            "Grid", "Run", "RunConfig", "Study", "StudyError", "StudyResult", "canonical_json",
            "check_backend", "execute", "expand", "load_records", "load_sessions", "record_session",
            "run_study", "simulate", "stored_result", "sweep", "validate"]
@@ -109,8 +110,8 @@ __all__ = ["BACKENDS", "MODES", "NO_TUNER", "PLANTS", "RECORD_FIELDS", "SCHEMA",
 SCHEMA = 1  # the run record's layout: part of every key
 #: The fields the runner puts in a run's record around what the run function returned.
 RECORD_FIELDS = ("schema", "key", "config", "label", "status", "error", "traceback", "wall_s")
-PLANTS = ("mujoco", "toy")
-MODES = ("online", "batch")
+#: The plants of PLANTS a grid runs on (the paper's plant runs in the reproduction).
+GRID_PLANTS = ("mujoco", "toy")
 BACKENDS = ("local", "ray")
 NO_TUNER = "none"  # the tuner of a controller that is not tuned
 _MIN_POPULATION = {"de": 4, "cma": 2}  # what make_tuner's tuners need (pso_mujoco.tune.tuners)
@@ -342,6 +343,9 @@ def _check_grid(grid: Grid, index: int) -> None:
             raise StudyError(f"{where}: seeds must be ints >= 0, got {seed!r}")
     if grid.plant not in PLANTS:
         raise StudyError(_unknown_name_message("plant", grid.plant, PLANTS))
+    if grid.plant not in GRID_PLANTS:
+        raise StudyError(f"{where}: the {grid.plant} plant runs in the paper's reproduction "
+                         f"(--suite reproduction); a grid runs on {' or '.join(GRID_PLANTS)}")
     if grid.plant_file is not None:
         if grid.plant != "mujoco":
             raise StudyError(f"{where}: a plant file is for the MuJoCo plant, not the "
