@@ -68,7 +68,6 @@ from pso_mujoco.model.params import (  # noqa: F401 (LOAD_CELL_RATING_N: grip.py
     MOTOR_BACKENDS,
     MOTOR_CODES,
     OBJECTS,
-    check_swap,
 )
 
 OBJECT_NAMES = tuple(OBJECTS)
@@ -214,82 +213,29 @@ def _check_writable(folder: str, what: str) -> None:
         raise UsageError(f"argument {error}") from None
 
 
-def _is_path(value: str) -> bool:
-    return value.lower().endswith(".xml") or os.sep in value
-
-
 def _load_plant(args: argparse.Namespace) -> None:
-    """args.plant_spec: the --plant file, read and checked (servo included), or the
-    paper's plant; then the object names, which a plant file may add to."""
-    from pso_mujoco.control import ControllerConfig
-    from pso_mujoco.model.plantfile import PlantSpec, load_plant
+    """args.plant_spec: the --plant file, read once here (the job gets the spec), or None
+    for the paper's plant; its plausibility warnings are printed. Everything else about it
+    (servo, sensors, force limit, objects) is JobConfig's to check."""
+    from pso_mujoco.model.plantfile import load_plant
 
-    spec = PlantSpec()
-    if args.plant is not None:
-        try:
-            spec = load_plant(args.plant)
-        except ValueError as error:
-            raise UsageError(f"argument --plant: {error}") from None
-        try:  # the servo gains follow the motor: checked now, before anything runs
-            ControllerConfig.for_spec(spec)
-        except ValueError as error:
-            raise UsageError(f"argument --plant: plant file {args.plant}: {error}") from None
-        if spec.sensors and args.realistic_sensors:
-            raise UsageError(f"argument --realistic-sensors: the plant file {args.plant} sets "
-                             "[sensors]; give them there or here, not both")
-        for warning in spec.warnings():  # plausible? (README, "Plausibility warnings")
-            print(f"warning: plant file {args.plant}: {warning}", file=sys.stderr)
+    args.plant_spec = None
+    if args.plant is None:
+        return
+    try:
+        spec = load_plant(args.plant)
+    except ValueError as error:
+        raise UsageError(f"argument --plant: {error}") from None
+    for warning in spec.warnings():  # plausible? (README, "Plausibility warnings")
+        print(f"warning: plant file {args.plant}: {warning}", file=sys.stderr)
     args.plant_spec = spec
-    rig = spec.rig
-    if args.force is not None and not args.force < rig.force_limit:
-        where = (f"the load-cell rating {rig.load_cell_rating:.1f} N"
-                 if rig.safety_factor == 1 else
-                 f"the force limit {rig.force_limit:.1f} N (the load-cell rating "
-                 f"{rig.load_cell_rating:.1f} N over the safety factor {rig.safety_factor:g})")
-        raise UsageError(f"argument --force: expected a force > 0 N and below {where}, got "
-                         f"{args.force:g}")
-    names = OBJECT_NAMES + spec.object_names
-    if not _is_path(args.object):
-        try:
-            choice("object", names)(args.object)
-        except argparse.ArgumentTypeError as error:
-            raise UsageError(f"argument --object: {error}") from None
-    if args.change_to is not None:
-        try:
-            choice("object", names)(args.change_to)
-        except argparse.ArgumentTypeError as error:
-            raise UsageError(f"argument --change-to: {error}") from None
-
-
-def _named_object(args: argparse.Namespace, name: str):
-    """The object called ``name``: the plant file's or a built-in (None: a path)."""
-    return args.plant_spec.object(name) or OBJECTS.get(name)
 
 
 def parse(argv: list[str], *, prog: str = "grip.py") -> argparse.Namespace:
-    """The command line, checked without mujoco and without writing anything."""
+    """The command line, checked without mujoco and without writing anything: the flags
+    only the command line has. The job's own rules are JobConfig's (:func:`_job_config`)."""
     args = build_parser(prog).parse_args(argv)
     _load_plant(args)
-    if (args.change_to is None) != (args.change_at is None):
-        raise UsageError("argument --change-to/--change-at: give both or neither")
-    if args.threads != 1 and args.mode != "batch":
-        raise UsageError(f"argument --threads: only with --mode batch, got --threads "
-                         f"{args.threads} with --mode {args.mode}")
-    if args.mode == "batch" and args.fault:
-        raise UsageError("argument --fault: faults are injected in online mode only")
-    spec = args.plant_spec
-    if (args.motor == "native" or args.mode == "batch") and spec.current_limit and spec.thermal:
-        raise UsageError(f"argument --plant: plant file {args.plant}: a current limit with "
-                         "[motor.thermal] runs on the callback motor only: not with --motor "
-                         "native or --mode batch (the dcmotor's saturation clamps the torque, "
-                         "not the current it heats with)")
-    if args.change_at is not None and not 1 <= args.change_at <= args.iterations:
-        raise UsageError(f"argument --change-at: expected an iteration in 1..{args.iterations}"
-                         f", got {args.change_at}")
-    if args.controller == "fixed" and args.change_to is not None:
-        raise UsageError("argument --change-to: the fixed controller runs no tuning iterations "
-                         "to change the object in; to see the non-adaptive controller through "
-                         "a change, use --compare with the hybrid")
     if args.impedance is not None and args.controller != "fixed":
         raise UsageError(f"argument --impedance: only with --controller fixed (the "
                          f"{args.controller} controller tunes its own (m, b, k))")
@@ -303,13 +249,9 @@ def parse(argv: list[str], *, prog: str = "grip.py") -> argparse.Namespace:
     if args.compare and args.summary:
         raise UsageError("argument --summary: not with --compare (it writes "
                          "<object>-to-<object>-compare.json)")
-    if args.change_to is not None and _named_object(args, args.object):
-        _check_swap(args, _named_object(args, args.object), args.change_to)
     if args.camera not in ("overview", "side", "top"):
         raise UsageError(f"argument --camera: unknown camera {args.camera!r}: expected one of "
                          "overview, side, top")
-    if _named_object(args, args.object):
-        _check_faults(args, _named_object(args, args.object))
     return args
 
 
@@ -322,37 +264,19 @@ def _check_impedance(values: list[float]) -> None:
         raise UsageError(f"argument --impedance: {error}") from None
 
 
-def _check_swap(args: argparse.Namespace, obj, change_to: str) -> None:
-    try:
-        check_swap(obj, _named_object(args, change_to), what="swap")
-    except ValueError as error:
-        raise UsageError(f"argument --change-to: {error}") from None
-
-
-def _check_faults(args: argparse.Namespace, obj) -> None:
-    from pso_mujoco.evaluate.faults import check_faults
-
-    try:
-        check_faults(args.fault, object=obj,
-                     supply_voltage=args.plant_spec.drive.supply_voltage)
-    except ValueError as error:
-        raise UsageError(f"argument --fault: {error}") from None
-
-
 def check_object(args: argparse.Namespace) -> None:
-    """Load and validate a user object file (imports mujoco: after the GL choice)."""
-    if _named_object(args, args.object):
-        return
-    from pso_mujoco.model.scene import load_user_object
+    """Load and validate a user object file (imports mujoco: after the GL choice); a name
+    (a built-in's or the plant file's) is left to JobConfig."""
+    from pso_mujoco.model.scene import _looks_like_path, load_user_object
 
+    if args.plant_spec is not None and args.plant_spec.object(args.object) is not None:
+        return
+    if args.object in OBJECTS or not _looks_like_path(args.object):
+        return
     try:
-        obj = load_user_object(args.object)
+        args.object = load_user_object(args.object)  # resolved once: the job takes it as is
     except ValueError as error:
         raise UsageError(f"argument --object: {error}") from None
-    _check_faults(args, obj)
-    if args.change_to is not None:
-        _check_swap(args, obj, args.change_to)
-    args.object = obj  # resolved once: the job takes it as it is
 
 
 def check_outputs(args: argparse.Namespace) -> None:
@@ -481,13 +405,35 @@ def _job_config(args: argparse.Namespace):
             log_space=not args.linear_search,
             sensors=SensorModel.realistic() if args.realistic_sensors else SensorModel(),
             faults=tuple(args.fault), mode=args.mode, threads=args.threads,
-            plant=args.plant_spec if args.plant is not None else None,
+            plant=args.plant_spec,
             **({"fixed": ImpedanceParams(*args.impedance)} if args.impedance else {}),
         )
-    except ValueError as error:  # named after the field it opens with: controller → --controller
-        field = re.match(r"[a-z_]+", str(error))
-        flag = field.group(0).replace("_", "-") if field else "controller"
-        raise UsageError(f"argument --{flag}: {error}") from None
+    except ValueError as error:
+        raise UsageError(_flag_error(str(error))) from None
+
+
+#: JobConfig's fields whose flag is not the field's name with "-" for "_".
+_FLAGS = {"faults": "--fault", "fault": "--fault", "sensors": "--realistic-sensors",
+          "fixed": "--impedance", "log_space": "--linear-search", "PlantSpec": "--plant",
+          "change_to and change_at": "--change-to/--change-at"}
+
+
+def _flag_error(message: str) -> str:
+    """A JobConfig error as a usage line: named after the flag of the field it opens with
+    ("change_at: ..." -> "argument --change-at: ..."; a leading "field:" is dropped; a
+    message naming no field, as a user law's, is the controller's)."""
+    from pso_mujoco.job import JobConfig  # after the GL choice, as every caller is
+
+    fields = {f.name for f in dataclasses.fields(JobConfig) if f.init}
+    match = re.match(r"([A-Za-z_]+(?: and [a-z_]+)?)(:\s*)?", message)
+    field = match.group(1) if match else ""
+    if field == "plant":  # "plant file FILE: ..."
+        return f"argument --plant: {message}"
+    flag = _FLAGS.get(field) or ("--" + field.replace("_", "-") if field in fields
+                                 else "--controller")
+    if match and match.group(2) and field in (*fields, *_FLAGS):
+        message = message[match.end():]
+    return f"argument {flag}: {message}"
 
 
 def _outputs(args: argparse.Namespace, stem: str) -> list[str]:

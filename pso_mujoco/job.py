@@ -42,6 +42,7 @@ from pso_mujoco.model.params import (
     IDEAL_SCREW,
     MOTOR_BACKENDS,
     MOTOR_CODES,
+    OBJECTS,
     ObjectParams,
     _unknown_name_message,
     check_swap,
@@ -49,7 +50,7 @@ from pso_mujoco.model.params import (
 )
 from pso_mujoco.model.plant import Plant
 from pso_mujoco.model.plantfile import PlantSpec, load_plant
-from pso_mujoco.model.scene import resolve_object
+from pso_mujoco.model.scene import _looks_like_path, resolve_object
 from pso_mujoco.provenance import versions
 from pso_mujoco.tune.pso import PSOConfig
 from pso_mujoco.tune.tuner import IterationReport, OnlineTuner, TunerConfig
@@ -107,12 +108,14 @@ class JobConfig:
         object.__setattr__(self, "resolved_plant", spec)
         if self.force is None:
             object.__setattr__(self, "force", spec.rig.force_command)
-        own = spec.object(self.object) if isinstance(self.object, str) else None
-        obj = own or resolve_object(self.object)  # a name, or a user object's MJCF path
+        obj = _named_object("object", self.object, spec)
         object.__setattr__(self, "resolved_object", obj)
         object.__setattr__(self, "resolved_change", None)
         object.__setattr__(self, "faults", tuple(self.faults))
-        check_faults(self.faults, object=obj, supply_voltage=spec.drive.supply_voltage)
+        try:
+            check_faults(self.faults, object=obj, supply_voltage=spec.drive.supply_voltage)
+        except ValueError as error:
+            raise ValueError(f"faults: {error}") from None
         sensors = self.sensors
         if spec.sensors:
             sensors = SensorModel(**spec.sensor_settings())
@@ -141,7 +144,8 @@ class JobConfig:
         if not (isinstance(self.threads, int) and self.threads >= 1):
             raise ValueError(f"threads must be an integer >= 1, got {self.threads!r}")
         if self.mode == "online" and self.threads != 1:
-            raise ValueError(f"threads only applies to mode='batch', got threads={self.threads}")
+            raise ValueError(f"threads: only with mode='batch', got threads={self.threads} "
+                             f"with mode={self.mode!r}")
         native = "motor='native'" if self.motor == "native" else (
             "mode='batch' (the native motor)" if self.mode == "batch" else None)
         if native and spec.current_limit is not None and spec.thermal is not None:
@@ -151,30 +155,35 @@ class JobConfig:
         if self.mode == "batch" and not has_vector_form(preset.law):
             raise ValueError(batch_refusal(preset.law))
         if self.mode == "batch" and self.faults:
-            raise ValueError("faults are injected online only: mode='batch' runs independent "
-                             "copies with no fault injection")
+            raise ValueError("faults: injected in online mode only (mode='batch' runs "
+                             "independent copies with no fault injection)")
         limit = spec.rig.force_limit
         if not (math.isfinite(self.force) and 0 < self.force < limit):
-            raise ValueError(f"force must be > 0 and below the force limit (the load-cell "
-                             f"rating over its safety factor) {limit:.1f} N, got "
+            rig = spec.rig
+            where = (f"the load-cell rating {rig.load_cell_rating:.1f} N"
+                     if rig.safety_factor == 1 else
+                     f"the force limit {limit:.1f} N (the load-cell rating "
+                     f"{rig.load_cell_rating:.1f} N over the safety factor "
+                     f"{rig.safety_factor:g})")
+            raise ValueError(f"force: expected a force > 0 N and below {where}, got "
                              f"{self.force!r}")
         for name in ("iterations", "particles"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         if (self.change_to is None) != (self.change_at is None):
-            raise ValueError("change_to and change_at go together: give both or neither")
+            raise ValueError("change_to and change_at: give both or neither")
         if self.change_to is not None:
             if not preset.tuned:
                 raise ValueError(f"change_to: the {preset.name} controller runs no tuning "
                                  "iterations to change the object in (compare the tuned "
                                  "controller with and without adaptation instead)")
-            new = spec.object(self.change_to) or object_params(self.change_to)
+            new = _named_object("change_to", self.change_to, spec, paths=False)
             check_swap(obj, new, what="change_to")
             object.__setattr__(self, "resolved_change", new)
             if not (isinstance(self.change_at, int) and 1 <= self.change_at <= self.iterations):
-                raise ValueError(f"change_at must be an iteration in 1..{self.iterations}, "
-                                 f"got {self.change_at!r}")
+                raise ValueError(f"change_at: expected an iteration in 1..{self.iterations} "
+                                 f"(the first is 1), got {self.change_at!r}")
         elif not self.adapt:
             raise ValueError("adapt=False (the non-adaptive run) needs a change: give "
                              "change_to and change_at")
@@ -420,6 +429,20 @@ def _log_control(evaluator, log: Callable[[str], None]) -> str:
     code, reason = evaluator.control_code, evaluator.control_code_reason
     log(f"controller in {'C' if code == 'c' else 'Python'}" + (f" ({reason})" if reason else ""))
     return code
+
+
+def _named_object(field: str, value, spec: PlantSpec, *, paths: bool = True) -> ObjectParams:
+    """JobConfig's ``object`` (or ``change_to``) as ObjectParams: the plant file's object of
+    that name, a built-in's, ObjectParams as given, or (``paths``) a user object's MJCF.
+    ValueError naming ``field``, with the plant's own names among the choices."""
+    if isinstance(value, str):
+        own = spec.object(value)
+        if own is not None:
+            return own
+        if value not in OBJECTS and not (paths and _looks_like_path(value)):
+            raise ValueError(f"{field}: " + _unknown_name_message(
+                "object", value, (*OBJECTS, *spec.object_names)))
+    return resolve_object(value) if paths else object_params(value)  # "object file ...: ..."
 
 
 def _resolve_plant(plant) -> PlantSpec:

@@ -111,15 +111,15 @@ TABLE = [
         "--change-to", "unknown object 'sofft'"),
     Bad("grip", (*G, "--change-to", "soft"), "--change-to/--change-at", "give both or neither"),
     Bad("grip", (*G, "--change-at", "2"), "--change-to/--change-at", "give both or neither"),
-    Bad("grip", (*G, "--threads", "2"), "--threads", "only with --mode batch"),
+    Bad("grip", (*G, "--threads", "2"), "--threads", "only with mode='batch', got threads=2"),
     Bad("grip", (*G, "--mode", "batch", "--fault", "sag:supply:size=6"), "--fault",
         "online mode only"),
-    Bad("grip", (*G, "--plant", "{limit_heating}", "--motor", "native"), "--plant",
+    Bad("grip", (*G, "--plant", "{limit_heating}", "--motor", "native"), "--motor",
         "runs on the callback motor only"),
-    Bad("grip", (*G, "--plant", "{limit_heating}", "--mode", "batch"), "--plant",
+    Bad("grip", (*G, "--plant", "{limit_heating}", "--mode", "batch"), "--mode",
         "runs on the callback motor only"),
     Bad("grip", (*G, *NOMINAL_TO_SOFT[:-1], "13"), "--change-at",
-        "expected an iteration in 1..12, got 13"),
+        "expected an iteration in 1..12 (the first is 1), got 13"),
     Bad("grip", (*G, *NOMINAL_TO_SOFT[:-1], "0"), "--change-at", "expected an iteration"),
     Bad("grip", (*G, "--controller", "fixed", *NOMINAL_TO_SOFT), "--change-to",
         "the fixed controller runs no tuning"),
@@ -142,7 +142,7 @@ TABLE = [
     Bad("grip", (*G, "--plant", "{bad_servo}"), "--plant",
         "servo: a bandwidth of 5000 rad/s is more than the 1000 Hz control rate supports"),
     Bad("grip", (*G, "--plant", "{sensors_plant}", "--realistic-sensors"),
-        "--realistic-sensors", "sets [sensors]; give them there or here, not both"),
+        "--realistic-sensors", "sets [sensors]; give sensors there or here, not both"),
     # --- grip.py: after parse (the GL choice, a user object, the outputs) -----------------
     Bad("grip", G, "MUJOCO_GL", "unknown backend 'bogus'", setup="gl=bogus"),
     Bad("grip", ("--out", "{tmp}/out"), "--no-video", "no off-screen GL backend works",
@@ -173,6 +173,8 @@ TABLE = [
     Bad("study", (*S, "--controllers", "{ROOT}/examples/p_law.py:PLaw", "--mode", "batch"),
         "controller", "needs the law's vector form"),
     Bad("study", (*T, "--tuners", "pso,cmaes"), "tuner", "unknown tuner 'cmaes'"),
+    Bad("study", (*S, "--plant", "paper"), "plant", "the paper plant runs in the paper's "
+        "reproduction"),
     Bad("study", (*T, "--scenarios", ""), "scenarios", "empty grid: grid 1 has no scenarios"),
     Bad("study", (*T, "--controllers", ","), "controllers", "has no controllers"),
     Bad("study", (*T, "--seeds", "0"), "seeds", "empty grid: grid 1 has no seeds"),
@@ -638,7 +640,7 @@ def test_the_sites_are_found():
     """The scan sees the kinds of site it claims to (and only statements)."""
     keys = [site.key for site in rejection_sites()]
     assert len(keys) == len(set(keys)) > 60
-    for fragment in ("pso_mujoco/cli.py:parse: UsageError: argument --change-to/",
+    for fragment in ("pso_mujoco/cli.py:parse: UsageError: argument --compare: needs",
                      "pso_mujoco/cliargs.py:_int_at_least: ArgumentTypeError: expected an",
                      "pso_mujoco/cliargs.py:ExitParser.error: SystemExit: 2",
                      "scripts/study.py:_main: print: …: error: …",

@@ -61,12 +61,12 @@ def test_change_at_help_says_one_to_n():
 
 def test_change_at_takes_one_to_n():
     base = ["--object", "nominal", "--change-to", "soft", "--iterations", "3"]
-    for at in ("1", "3"):
-        assert cli.parse([*base, "--change-at", at]).change_at == int(at)
+    for at in ("1", "3"):  # JobConfig checks it, the command line names the flag
+        assert cli._job_config(cli.parse([*base, "--change-at", at])).change_at == int(at)
     for at in ("0", "4"):
-        with pytest.raises(UsageError, match=rf"--change-at: expected an iteration in 1\.\.3, "
-                                             rf"got {at}$"):
-            cli.parse([*base, "--change-at", at])
+        with pytest.raises(UsageError, match=rf"--change-at: expected an iteration in 1\.\.3 "
+                                             rf"\(the first is 1\), got {at}$"):
+            cli._job_config(cli.parse([*base, "--change-at", at]))
 
 
 # --- pso-mujoco: one command line with subcommands --------------------------------------------

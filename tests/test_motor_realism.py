@@ -363,7 +363,7 @@ def test_plant_file_errors_are_one_line(tmp_path, edit, key, message):
 
 
 def test_the_job_and_the_command_line_refuse_the_native_limit_with_heating(tmp_path):
-    from pso_mujoco.cli import UsageError, parse
+    from pso_mujoco.cli import UsageError, _job_config, parse
     from pso_mujoco.job import JobConfig
 
     path = tmp_path / "hot.toml"
@@ -372,9 +372,9 @@ def test_the_job_and_the_command_line_refuse_the_native_limit_with_heating(tmp_p
     for options in (dict(motor="native"), dict(mode="batch")):
         with pytest.raises(ValueError, match="current limit with motor heating"):
             JobConfig(plant=str(path), **options)
-    for argv in (["--motor", "native"], ["--mode", "batch"]):
-        with pytest.raises(UsageError, match=f"plant file {path}: a current limit with"):
-            parse(["--plant", str(path), *argv])
+    for argv in (["--motor", "native"], ["--mode", "batch"]):  # JobConfig's one check
+        with pytest.raises(UsageError, match=f"^argument {argv[0]}: .*current limit with"):
+            _job_config(parse(["--plant", str(path), *argv]))
     path.write_text(PLANT.replace('current_limit = "3000 mA"\n', ""))
     JobConfig(plant=str(path), mode="batch")  # heating alone runs on the dcmotor
 

@@ -96,14 +96,17 @@ def test_the_moving_mass_reaches_the_compiled_model_exactly_only_when_given():
 
 
 def test_grip_checks_the_force_against_the_plants_force_limit(tmp_path):
-    from pso_mujoco.cli import parse
+    from pso_mujoco.cli import _job_config, parse
     from pso_mujoco.cliargs import UsageError
+
+    def config(argv):  # JobConfig checks the force, the command line names the flag
+        return _job_config(parse(argv))
 
     path = tmp_path / "big.toml"
     path.write_text(SMALL + '[rig]\nload_cell_rating = "50 kgf"\nsafety_factor = 2\n')
-    assert parse(["--plant", str(path), "--object", "firm", "--force", "200"]).force == 200.0
+    assert config(["--plant", str(path), "--object", "firm", "--force", "200"]).force == 200.0
     with pytest.raises(UsageError, match=r"^argument --force: expected a force > 0 N and below "
                        r"the force limit 245.2 N \(the load-cell rating 490.3 N over the "
-                       r"safety factor 2\), got 300$"):
-        parse(["--plant", str(path), "--object", "firm", "--force", "300"])
+                       r"safety factor 2\), got 300.0$"):
+        config(["--plant", str(path), "--object", "firm", "--force", "300"])
     assert parse(["--plant", str(path), "--object", "firm"]).force is None  # the rig's 10 N
