@@ -14,7 +14,7 @@ import pytest
 from scipy import io as sio
 from scipy import signal
 
-from pso_mujoco.control.laws import ControllerConfig, ScalarHybridForceController
+from pso_mujoco.control.controller import ControllerConfig, ScalarHybridForceController
 from pso_mujoco.evaluate.online import InStepControl
 from pso_mujoco.evaluate.servo_step import _Hold
 from pso_mujoco.model.plant import Plant

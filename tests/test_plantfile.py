@@ -15,11 +15,8 @@ import pytest
 
 from pso_mujoco.cli import main
 from pso_mujoco.control import ControllerConfig
-from pso_mujoco.control.laws import (
-    inner_loop_gains,
-    servo_gains,
-)
 from pso_mujoco.control.sensors import SensorModel
+from pso_mujoco.control.servo import inner_loop_gains, servo_gains
 from pso_mujoco.evaluate.batch import BatchEvaluator
 from pso_mujoco.evaluate.online import InStepEvaluator
 from pso_mujoco.job import JobConfig

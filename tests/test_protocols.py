@@ -178,7 +178,7 @@ def test_a_users_evaluator_is_driven_by_the_unchanged_tuner():
 
 
 # --- a user's control law -----------------------------------------------------------------
-# PIForce (pso_mujoco.control.baselines) is a law outside laws.py, plugged in through the
+# PIForce (pso_mujoco.control.baselines) is a law outside control/impedance.py, plugged in through the
 # ControlLaw seam alone: PI_SPACE for its parameters, a scalar and a vector form.
 
 

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 
 from pso_mujoco.control import ControllerConfig
-from pso_mujoco.control.laws import inner_loop_gains
 from pso_mujoco.control.servo import (
     DOMINANCE,
     closed_loop,
     design_servo,
     fit_dominant,
+    inner_loop_gains,
     predicted_step,
 )
 from pso_mujoco.evaluate.servo_step import servo_step

@@ -1,7 +1,7 @@
 """Controller baselines beside the paper's impedance law: a PI force law and a time-optimal
 switching reference (pure numpy, no mujoco).
 
-Both are :class:`~pso_mujoco.control.laws.ControlLaw` implementations: they act inside the
+Both are :class:`~pso_mujoco.control.protocol.ControlLaw` implementations: they act inside the
 error band, and the envelope around them (bang-bang outside the band, the position servo
 that opens the jaw, the clamp, the force limit, the non-finite cut) and the grip cycle stay
 the same. Each has a scalar form (one plant, floats, inside ``mjcb_control``) and a
@@ -40,7 +40,7 @@ floor of the hold ISE. The derivation:
   forward) runs with the drive's own feed-forward: the static voltage R F/(N Km) that
   holds the force, and the voltage for the path's speed and deceleration,
   (V/v_max) ẋ_ref (1 − τ/T), with τ = (J R + B L)/(B R + Km Kb) = 14.7 ms the current's
-  slow pole (:func:`~pso_mujoco.control.laws.inner_loop_gains`'s τ). On the hard pad the
+  slow pole (:func:`~pso_mujoco.control.servo.inner_loop_gains`'s τ). On the hard pad the
   deceleration this asks for (K v/c ≈ 5.5 m/s²) is nearly the drive's most (full reverse,
   about 6 m/s² from top speed): that feed-forward saturates, the brake.
 * An integral of the error walks p* on (p* += h e/(K̂ T_hold)), for the sponge's
@@ -62,7 +62,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pso_mujoco.control.laws import LawContext, Signals, _check_params
+from pso_mujoco.control.protocol import LawContext, Signals, _check_params
 from pso_mujoco.control.types import ParameterSpace
 from pso_mujoco.model.params import TABLE_I, MotorParams, _require_positive
 

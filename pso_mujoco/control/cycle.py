@@ -13,7 +13,7 @@ close phase is reported too, but not scored: it is bang-bang at full voltage
 whatever (m, b, k) are, so its ISE (about 10 N² s on the soft object) is the
 same for every particle and would only bury the differences the swarm must
 see. Vectorised over ``n`` simulations like the controller. A load-cell reading the
-controller held over as a glitch (:mod:`pso_mujoco.control.laws`, "Load-cell
+controller held over as a glitch (:mod:`pso_mujoco.control.controller`, "Load-cell
 plausibility") counts in ``glitches``; the metrics and the phases see the reading the
 controller used in its place.
 

@@ -1,7 +1,7 @@
 """The inner position servo's design on the full-order sampled model (issue 21).
 
 The indirect impedance law's inner loop is a PD servo on the encoder (module
-:mod:`pso_mujoco.control.laws`)::
+:mod:`pso_mujoco.control.impedance`; :func:`servo_voltage` here)::
 
     u_k = Kp (N p_ref − θ_k) + Kd (N ṗ_ref − ω̂_k),   ω̂_k = ω̂_{k−1} + a ((θ_k − θ_{k−1})/T − ω̂_{k−1})
 
@@ -43,7 +43,7 @@ reported). ζ is 0.8.
 
 **The paper's plant** (Table I on the 50 mm lead at 24 V, the 0.1 kg moving mass, 1 kHz,
 the 100 Hz speed filter, no ``[servo]``) keeps the servo it has always had:
-:func:`~pso_mujoco.control.laws.inner_loop_gains`, 60 rad/s and ζ 0.8 on the reduced
+:func:`inner_loop_gains`, 60 rad/s and ζ 0.8 on the reduced
 model (Kp 217 V/rad, Kd 1.70 V·s/rad), bit for bit; its poles on the full model are
 computed here like any other (``method="paper"``).
 
@@ -67,12 +67,14 @@ from pso_mujoco.model.params import (
     DriveParams,
     MotorParams,
     ServoParams,
+    _require_positive,
 )
 
 __all__ = [
     "DELAY_MARGIN_TICKS",
     "DOMINANCE",
     "RATE_MARGIN",
+    "SERVO_BANDWIDTH",
     "SERVO_DAMPING_RATIO",
     "ServoDesign",
     "closed_loop",
@@ -81,6 +83,10 @@ __all__ = [
     "design_servo",
     "motor_speed",
     "plant_matrices",
+    "inner_loop_gains",
+    "servo_gains",
+    "servo_model",
+    "servo_voltage",
 ]
 
 #: ωn at most the control rate 2π/T over this (a decade).
@@ -339,7 +345,6 @@ def design_servo(motor: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIV
 @functools.lru_cache(maxsize=128)
 def _design_servo(motor, drive, request, control_period, velocity_cutoff, moving_mass,
                   screw_damping, supply_voltage) -> ServoDesign:
-    from pso_mujoco.control.laws import inner_loop_gains  # laws imports this module
 
     volts = drive.supply_voltage if supply_voltage is None else supply_voltage
     plant = dict(moving_mass=moving_mass, screw_damping=screw_damping)
@@ -475,3 +480,82 @@ def fit_dominant(times: np.ndarray, response: np.ndarray, design: ServoDesign, *
     start = np.array([placed.real, max(placed.imag, 1e-3 * abs(placed))]) / abs(placed)
     fit = optimize.least_squares(residual, start, xtol=1e-14, ftol=1e-14, gtol=1e-14)
     return complex(fit.x[0], abs(fit.x[1])) * abs(placed)
+
+
+# --- the paper's servo (reduced model), the gains a controller gets, and the PD law ----
+#: The paper's servo's poles on the reduced model (README, "Inner-loop gains"): ωn rad/s, ζ.
+#: Other plants get pso_mujoco.control.servo's design on the full-order model.
+SERVO_BANDWIDTH = 60.0  # (its ζ: SERVO_DAMPING_RATIO above, one constant for both designs)
+
+
+def servo_model(motor: MotorParams) -> tuple[float, float]:
+    """(K0 rad/(V·s), τ s) of the reduced servo model θ/V = K0 / (s (τ s + 1)).
+
+    The armature circuit and the rotor, (L s + R)(J s + B) + Km Kb, with the L·J term
+    dropped: K0 = Km/(B R + Km Kb), τ = (J R + B L)/(B R + Km Kb).
+    """
+    k0 = motor.torque_constant / motor.speed_damping
+    tau = (motor.rotor_inertia * motor.resistance + motor.viscous_friction * motor.inductance) / (
+        motor.speed_damping
+    )
+    return k0, tau
+
+
+def inner_loop_gains(
+    *, motor: MotorParams = TABLE_I, bandwidth: float = SERVO_BANDWIDTH,
+    damping_ratio: float = SERVO_DAMPING_RATIO
+) -> tuple[float, float]:
+    """PD gains (Kp V/rad, Kd V·s/rad) placing the free-motion servo's poles.
+
+    With the 0.1 ms mechanical pole neglected, θ/V = K0 / (s (τ s + 1)) where
+    K0 = Km/(B R + Km Kb) (rad/s per V) and τ = J R + B L over B R + Km Kb, the
+    slow electrical pole. PD control gives τ s² + (1 + K0 Kd) s + K0 Kp, so
+    ωn² = K0 Kp / τ and 2 ζ ωn = (1 + K0 Kd) / τ.
+
+    The motor damps the servo by 1/τ on its own: a placement with 2 ζ ωn τ < 1 needs
+    Kd < 0 and is a ValueError that names the least bandwidth that can be placed,
+    1/(2 ζ τ). The paper's plant's servo; every other plant's is placed on the full-order
+    sampled model (:func:`servo_gains`, :mod:`pso_mujoco.control.servo`).
+    """
+    _require_positive("bandwidth", bandwidth, "rad/s")
+    _require_positive("damping_ratio", damping_ratio)
+    k0, tau = servo_model(motor)
+    kp = tau * bandwidth**2 / k0
+    excess = 2.0 * damping_ratio * bandwidth * tau - 1.0
+    if excess < 0.0:
+        if excess < -1e-12:  # not rounding at the least bandwidth: a Kd < 0 placement
+            raise ValueError(
+                f"inner_loop_gains: ζ {damping_ratio:g} at ωn {bandwidth:.4g} rad/s needs "
+                f"Kd < 0 on this motor: its own pole 1/τ = {1.0 / tau:.4g} 1/s already damps "
+                f"more than 2ζωn = {2.0 * damping_ratio * bandwidth:.4g} 1/s; the least "
+                f"bandwidth placeable at ζ {damping_ratio:g} is 1/(2ζτ) = "
+                f"{1.0 / (2.0 * damping_ratio * tau):.4g} rad/s (Kd = 0)")
+        excess = 0.0
+    kd = excess / k0
+    return kp, kd
+
+
+def servo_gains(motor: MotorParams, drive: DriveParams = DEFAULT_DRIVE, *,
+                control_period: float = 1e-3, servo: ServoParams | None = None,
+                moving_mass: float = MOVING_MASS, velocity_cutoff: float = 100.0
+                ) -> tuple[float, float]:
+    """(Kp, Kd) of the servo for a plant: the one derivation every evaluator uses,
+    :func:`pso_mujoco.control.servo.design_servo` (placed on the full-order sampled model;
+    the paper's plant keeps :func:`inner_loop_gains`' 60 rad/s, ζ 0.8: Kp 217 V/rad, Kd 1.70
+    V·s/rad, as ``ControllerConfig()``). ``servo``: a plant file's [servo]."""
+    design = design_servo(motor, drive, request=servo, control_period=control_period,
+                          moving_mass=moving_mass, velocity_cutoff=velocity_cutoff)
+    return design.kp, design.kd
+
+
+
+
+
+def servo_voltage(kp, kd, gear, position, rate, angle, speed):
+    """Inner PD loop on the encoder: Kp (N p − θ) + Kd (N ṗ − ω̂), in V."""
+    return kp * (gear * position - angle) + kd * (gear * rate - speed)
+
+
+def _smoothing(cutoff_hz: float, period: float) -> float:
+    """Coefficient a of y += a (x − y): the exact discrete first-order low-pass."""
+    return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * period)

@@ -4,10 +4,10 @@ command line as ``FILE.py:Class`` or ``module:Class``.
 A :class:`Law` subclass declares its parameters once, as class attributes with their unit
 and bounds (``kp = Param("V/N", 0.01, 100.0)``), and writes the scalar form's
 ``update(signals, active)`` (and ``reset()`` if it keeps state): the parameter space, its
-point type (a frozen dataclass ``Class.Params``) and the :class:`~pso_mujoco.control.laws.
+point type (a frozen dataclass ``Class.Params``) and the :class:`~pso_mujoco.control.protocol.
 ControlLaw` members come from the base class. Inside ``update`` the parameters are
 attributes (``self.kp``), and so are ``self.period`` (s) and ``self.context``
-(:class:`~pso_mujoco.control.laws.LawContext`). The vector form (batch mode) is optional:
+(:class:`~pso_mujoco.control.protocol.LawContext`). The vector form (batch mode) is optional:
 a law without one runs online, and batch mode refuses it in one line.
 
 Pure Python: no mujoco (a law file that imports ``pso_mujoco`` gets the lazy top level).
@@ -27,15 +27,8 @@ import os
 import sys
 from typing import ClassVar
 
-from pso_mujoco.control.laws import (
-    CONTROLLERS,
-    ControlLaw,
-    ControllerPreset,
-    LawContext,
-    ScalarLaw,
-    Signals,
-    VectorLaw,
-)
+from pso_mujoco.control.controller import CONTROLLERS, ControllerPreset
+from pso_mujoco.control.protocol import ControlLaw, LawContext, ScalarLaw, Signals, VectorLaw
 from pso_mujoco.control.types import ParameterSpace
 from pso_mujoco.model.params import _unknown_name_message
 

@@ -238,7 +238,7 @@ def check_faults(faults: Sequence[Fault], *, object: ObjectParams,
 
 def objects_seen(object: ObjectParams, faults: Sequence[Fault] = ()) -> tuple[ObjectParams, ...]:
     """``object`` and the object as each stiffness fault leaves it: what the load cell can
-    meet in a run (for :func:`~pso_mujoco.control.laws.plant_force_rise_bound`)."""
+    meet in a run (for :func:`~pso_mujoco.control.controller.plant_force_rise_bound`)."""
     return (object,) + tuple(dataclasses.replace(object, stiffness=fault.size)
                              for fault in faults if fault.kind == "stiffness")
 

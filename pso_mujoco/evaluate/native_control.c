@@ -8,7 +8,7 @@
  *   pso_mujoco/evaluate/online.py InStepControl._control (sample-and-hold, the trace row)
  *   pso_mujoco/evaluate/batch.py  BatchEvaluator._run (the swarm's supervisor and sampling)
  *
- * The core is the twin of the Python reference (laws.py, cycle.py), operation for
+ * The core is the twin of the Python reference (controller.py, impedance.py, cycle.py), operation for
  * operation; the tests hold the two to bit-identical ticks, cycle metrics and trajectories.
  *
  * Everything one simulation needs lives in its mjData's userdata, as the doubles of

@@ -1,6 +1,6 @@
 """The hybrid controller and the grip cycle in C, inside the physics step (``native_control.c``).
 
-The C callback is the twin of the Python reference (:mod:`pso_mujoco.control.laws`,
+The C callback is the twin of the Python reference (:mod:`pso_mujoco.control.controller`,
 :mod:`pso_mujoco.control.cycle`, :class:`~pso_mujoco.evaluate.online.InStepControl`,
 :class:`~pso_mujoco.evaluate.batch.BatchEvaluator`'s loop), operation for operation:
 the tests hold the two to bit-identical ticks, metrics and trajectories. It is built with
@@ -55,8 +55,9 @@ from pso_mujoco.control import (
     ScalarHybridForceController,
 )
 from pso_mujoco.control.cycle import CycleMetrics, GripCycleRunner, Phase, ScalarGripCycleRunner
-from pso_mujoco.control.laws import _check_params, _smoothing
+from pso_mujoco.control.protocol import _check_params
 from pso_mujoco.control.sensors import SensorModel
+from pso_mujoco.control.servo import _smoothing
 from pso_mujoco.control.types import IMPEDANCE_SPACE, Trace
 from pso_mujoco.model import callbacks
 from pso_mujoco.model.native import build as _build

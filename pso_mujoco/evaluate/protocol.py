@@ -22,8 +22,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
+from pso_mujoco.control.controller import ControllerConfig
 from pso_mujoco.control.cycle import GripCycle
-from pso_mujoco.control.laws import ControllerConfig
 from pso_mujoco.control.types import CycleResult, ParameterSpace, Params, Recovery, Trace
 from pso_mujoco.model.params import ObjectParams
 

@@ -7,7 +7,7 @@ encoder angle and the load cell at a uniform sample period, in the columns of
 sensors are read at each sample, before its voltage is applied.
 
 **The profile** (:func:`reference`): the plant's own position servo
-(:func:`~pso_mujoco.control.laws.servo_gains`, on the true angle and speed) tracks a
+(:func:`~pso_mujoco.control.servo.servo_gains`, on the true angle and speed) tracks a
 travel reference of steps and a chirp, first in free motion (2 to 8 mm of travel, short of
 the object at 10 mm), then pressed into the object (squeezes of 8 to 24 mm, a chirp of
 ±5 mm that never lets go), so that the voltage it logs is rich: saturating steps and a sweep
@@ -31,8 +31,8 @@ import math
 import mujoco
 import numpy as np
 
-from pso_mujoco.control.laws import servo_gains
 from pso_mujoco.control.sensors import SensorModel
+from pso_mujoco.control.servo import servo_gains
 from pso_mujoco.model.identify import Log
 from pso_mujoco.model.params import ObjectParams, SimParams
 from pso_mujoco.model.plant import Plant

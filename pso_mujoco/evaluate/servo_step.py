@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pso_mujoco.control.laws import ControllerConfig, ScalarHybridForceController
+from pso_mujoco.control.controller import ControllerConfig, ScalarHybridForceController
 from pso_mujoco.control.servo import ServoDesign
 from pso_mujoco.evaluate.online import InStepControl
 from pso_mujoco.model.plant import Plant

@@ -1,6 +1,6 @@
 /* pso_fw: the controller, the Impedance law and the grip cycle (pso_fw.h).
  *
- * Operation for operation the Python reference's (laws.py, cycle.py; the tests hold the
+ * Operation for operation the Python reference's (controller.py, impedance.py, cycle.py; the tests hold the
  * two to bit-identical ticks): change an expression here only with its Python twin.
  */
 #include "pso_fw.h"
@@ -103,7 +103,7 @@ void pso_fw_retreat(pso_fw_state* s) {
   s->position_target = s->config.open_position;
 }
 
-/* The law inside the band (laws.py, Impedance): returns the voltage used where band. */
+/* The law inside the band (impedance.py, Impedance): returns the voltage used where band. */
 static double law_update(pso_fw_state* s, double error, double angle, int band) {
   const pso_fw_config* c = &s->config;
   const double h = c->period;
@@ -144,7 +144,7 @@ static double law_update(pso_fw_state* s, double error, double angle, int band) 
          c->kd * (c->gear * s->offset_rate - s->speed);
 }
 
-/* The envelope (laws.py, ScalarHybridForceController.update): one tick, voltage out. */
+/* The envelope (controller.py, ScalarHybridForceController.update): one tick, voltage out. */
 static double controller_update(pso_fw_state* s, double command, double force, double angle) {
   const pso_fw_config* c = &s->config;
   const double h = c->period;

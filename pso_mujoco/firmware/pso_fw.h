@@ -5,7 +5,7 @@
  * runs it from its 1 kHz timer (pso_app.c over the HAL of pso_hal.h; port/ holds a QEMU
  * port), and the tests hold both to the Python reference bit for bit:
  *
- *   pso_mujoco/control/laws.py   ScalarHybridForceController / HybridForceController .update
+ *   pso_mujoco/control/controller.py   ScalarHybridForceController / HybridForceController .update
  *                                (the envelope), the Impedance law's two forms
  *   pso_mujoco/control/cycle.py  ScalarGripCycleRunner / GripCycleRunner .tick, _advance,
  *                                _guard (phases, metrics, travel guards, retreat)

@@ -24,8 +24,10 @@ import math
 import time
 from collections.abc import Callable, Sequence
 
+from pso_mujoco.control.controller import ControllerConfig
 from pso_mujoco.control.cycle import GripCycle
-from pso_mujoco.control.laws import ControlLaw, ControllerConfig, Impedance
+from pso_mujoco.control.impedance import Impedance
+from pso_mujoco.control.protocol import ControlLaw
 from pso_mujoco.control.types import STOP_REASONS, CycleResult, Params, Recovery, Trace
 from pso_mujoco.model.params import ObjectParams
 from pso_mujoco.rig.protocol import (

@@ -27,8 +27,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from pso_mujoco.control.baselines import TIME_OPTIMAL_DEFAULT, PIForce, TimeOptimal
-from pso_mujoco.control.laws import CONTROLLERS as JOB_CONTROLLERS
-from pso_mujoco.control.laws import ControlLaw
+from pso_mujoco.control.controller import CONTROLLERS as JOB_CONTROLLERS
+from pso_mujoco.control.protocol import ControlLaw
 from pso_mujoco.control.types import NOMINAL_OPTIMUM, Params
 from pso_mujoco.control.userlaw import controller_law, law_identity, law_label
 from pso_mujoco.model.params import MotorParams, _unknown_name_message

@@ -82,7 +82,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from pso_mujoco.atomic import atomic_output
-from pso_mujoco.control.laws import ControllerConfig
+from pso_mujoco.control.controller import ControllerConfig
 from pso_mujoco.control.types import IMPEDANCE_SPACE, NOMINAL_OPTIMUM, CycleResult
 from pso_mujoco.control.userlaw import batch_refusal, has_vector_form
 from pso_mujoco.evaluate.metrics import best_iteration

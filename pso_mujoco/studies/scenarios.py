@@ -40,7 +40,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from pso_mujoco.control.laws import ControllerConfig
+from pso_mujoco.control.controller import ControllerConfig
 from pso_mujoco.control.sensors import SensorModel
 from pso_mujoco.evaluate.faults import Fault, check_faults
 from pso_mujoco.evaluate.metrics import speed_limited_floor

@@ -15,14 +15,14 @@ from __future__ import annotations
 
 import math
 
-from pso_mujoco.control.cycle import GripCycle, ScalarGripCycleRunner
-from pso_mujoco.control.laws import (
-    ControlLaw,
+from pso_mujoco.control.controller import (
     ControllerConfig,
-    Impedance,
     ScalarHybridForceController,
     force_rise_bound,
 )
+from pso_mujoco.control.cycle import GripCycle, ScalarGripCycleRunner
+from pso_mujoco.control.impedance import Impedance
+from pso_mujoco.control.protocol import ControlLaw
 from pso_mujoco.control.types import CycleResult, Recovery, Trace, cycle_failure
 from pso_mujoco.evaluate.metrics import speed_limited_floor
 from pso_mujoco.model.params import OBJECTS, ObjectParams

@@ -1,4 +1,9 @@
-"""The paper's hybrid force controller: bang-bang outside the error band, impedance inside.
+"""The paper's hybrid force controller: bang-bang outside the error band, a law inside.
+
+The envelope (:class:`HybridForceController`, its scalar fast path
+:class:`ScalarHybridForceController`, their settings :class:`ControllerConfig`) around a
+control law (:mod:`pso_mujoco.control.protocol`; the paper's :class:`~pso_mujoco.control.
+impedance.Impedance` by default), and the named controllers (:data:`CONTROLLERS`).
 
 Pure numpy, no mujoco: every law works on arrays of shape ``(n,)``, one entry
 per simulation, so the same code drives one plant (n = 1, inside
@@ -16,47 +21,8 @@ Signals, per control tick of period h (s):
 
     IF e > E_U: u = +V   ELSE IF e < E_L: u = −V   ELSE: impedance
 
-**Indirect impedance (paper, Sec. I and III; default)**. The outer loop is an
-admittance that turns the force error into a jaw set-point offset x_r (m)::
-
-    m ẍ_r + b ẋ_r + k x_r = e,        p_ref = p_anchor + x_r
-
-integrated by backward Euler, which is stable for every (m, b, k) in the PSO
-box (b/m reaches 1e5 1/s, far beyond what explicit Euler at 1 kHz survives)::
-
-    v' = (m v + h (e − k x)) / (m + b h + k h²),   x' = x + h v'
-
-The inner loop is a PD position servo on the encoder with velocity feed-forward::
-
-    u = clip(Kp (N p_ref − θ) + Kd (N v_ref − ω̂), −V, V)
-
-where ω̂ is the encoder's backward difference through a first-order low-pass
-filter. At steady state the admittance leaves ``e = k x_r``: with the
-environment's stiffness K_env the residual error is a fraction k/(k + K_env)
-of the error at band entry, so the optimiser is free to trade k against speed.
-
-**Bumpless entry.** Each time the error enters the band from bang-bang (or the
-controller enters force mode), the admittance starts from the plant: anchor =
-the measured travel, x_r = 0, v_ref = the measured jaw speed. The servo's first
-output is then Kd·(N v_ref − ω̂) = 0: no position step and no velocity step is
-asked of the jaw.
-
-**Direct impedance (option, ``form="direct"``)**: eq. (2) read literally on
-the force error, ``u = clip(m ë + b ė + k e, −V, V)`` (V, with m, b, k in V·s²/N,
-V·s/N, V/N), derivatives from the filtered error.
-
 **Position mode.** Where ``force_mode`` is False the servo tracks
 ``position_target`` (m); the grip cycle uses it to open the jaw.
-
-**The law seam.** The controller is an *envelope* (the encoder speed filter, the
-bang-bang outside the band, the position servo while not in force mode, the clamp to
-±V and the safety cuts below) around a *control law* that acts inside the band. A law
-implements :class:`ControlLaw`: its tunable :class:`~pso_mujoco.control.types.ParameterSpace`
-and its scalar (:class:`ScalarLaw`, one plant inside ``mjcb_control``) and vectorised
-(:class:`VectorLaw`, a swarm) forms, which read the tick's :class:`Signals` and return
-a voltage. :class:`Impedance` (either form below) is the paper's; a user's law (a PI
-force controller, say: ``tests/test_protocols.py``) gets the same envelope, grip
-cycle, guards, force limit and metrics by implementing the same three members.
 
 **Load-cell plausibility.** The plant bounds how fast the true force can climb: a
 reading more than ``force_rate_bound`` (N per control period, :func:`force_rise_bound`)
@@ -87,12 +53,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
-from pso_mujoco.control.servo import design_servo
-from pso_mujoco.control.types import IMPEDANCE_SPACE, ParameterSpace
+from pso_mujoco.control.impedance import Impedance
+from pso_mujoco.control.protocol import ControlLaw, LawContext, Signals
+from pso_mujoco.control.servo import _smoothing, inner_loop_gains, servo_gains, servo_voltage
 from pso_mujoco.model.params import (
     DEFAULT_DRIVE,
     LOAD_CELL_RATING_N,
@@ -104,105 +70,22 @@ from pso_mujoco.model.params import (
     ObjectParams,
     ServoParams,
     _require_positive,
-    _unknown_name_message,
 )
 
 __all__ = [
-    "FORMS",
     "CONTROLLERS",
-    "ControlLaw",
-    "ControllerPreset",
     "ControllerConfig",
-    "HybridForceController",
-    "Impedance",
-    "LawContext",
-    "ScalarHybridForceController",
-    "ScalarLaw",
-    "Signals",
-    "VectorLaw",
+    "ControllerPreset",
     "FORCE_RISE_MARGIN",
     "GLITCH_HOLD",
-    "admittance_step",
+    "HybridForceController",
+    "ScalarHybridForceController",
     "bang_bang",
     "force_rise_bound",
     "plant_force_rise_bound",
-    "direct_voltage",
-    "servo_voltage",
-    "inner_loop_gains",
-    "servo_gains",
-    "servo_model",
 ]
 
-FORMS = ("indirect", "direct")
-
-
-#: The paper's servo's poles on the reduced model (README, "Inner-loop gains"): ωn rad/s, ζ.
-#: Other plants get pso_mujoco.control.servo's design on the full-order model.
-SERVO_BANDWIDTH = 60.0
-SERVO_DAMPING_RATIO = 0.8
-
-
-def servo_model(motor: MotorParams) -> tuple[float, float]:
-    """(K0 rad/(V·s), τ s) of the reduced servo model θ/V = K0 / (s (τ s + 1)).
-
-    The armature circuit and the rotor, (L s + R)(J s + B) + Km Kb, with the L·J term
-    dropped: K0 = Km/(B R + Km Kb), τ = (J R + B L)/(B R + Km Kb).
-    """
-    k0 = motor.torque_constant / motor.speed_damping
-    tau = (motor.rotor_inertia * motor.resistance + motor.viscous_friction * motor.inductance) / (
-        motor.speed_damping
-    )
-    return k0, tau
-
-
-def inner_loop_gains(
-    *, motor: MotorParams = TABLE_I, bandwidth: float = SERVO_BANDWIDTH,
-    damping_ratio: float = SERVO_DAMPING_RATIO
-) -> tuple[float, float]:
-    """PD gains (Kp V/rad, Kd V·s/rad) placing the free-motion servo's poles.
-
-    With the 0.1 ms mechanical pole neglected, θ/V = K0 / (s (τ s + 1)) where
-    K0 = Km/(B R + Km Kb) (rad/s per V) and τ = J R + B L over B R + Km Kb, the
-    slow electrical pole. PD control gives τ s² + (1 + K0 Kd) s + K0 Kp, so
-    ωn² = K0 Kp / τ and 2 ζ ωn = (1 + K0 Kd) / τ.
-
-    The motor damps the servo by 1/τ on its own: a placement with 2 ζ ωn τ < 1 needs
-    Kd < 0 and is a ValueError that names the least bandwidth that can be placed,
-    1/(2 ζ τ). The paper's plant's servo; every other plant's is placed on the full-order
-    sampled model (:func:`servo_gains`, :mod:`pso_mujoco.control.servo`).
-    """
-    _require_positive("bandwidth", bandwidth, "rad/s")
-    _require_positive("damping_ratio", damping_ratio)
-    k0, tau = servo_model(motor)
-    kp = tau * bandwidth**2 / k0
-    excess = 2.0 * damping_ratio * bandwidth * tau - 1.0
-    if excess < 0.0:
-        if excess < -1e-12:  # not rounding at the least bandwidth: a Kd < 0 placement
-            raise ValueError(
-                f"inner_loop_gains: ζ {damping_ratio:g} at ωn {bandwidth:.4g} rad/s needs "
-                f"Kd < 0 on this motor: its own pole 1/τ = {1.0 / tau:.4g} 1/s already damps "
-                f"more than 2ζωn = {2.0 * damping_ratio * bandwidth:.4g} 1/s; the least "
-                f"bandwidth placeable at ζ {damping_ratio:g} is 1/(2ζτ) = "
-                f"{1.0 / (2.0 * damping_ratio * tau):.4g} rad/s (Kd = 0)")
-        excess = 0.0
-    kd = excess / k0
-    return kp, kd
-
-
-def servo_gains(motor: MotorParams, drive: DriveParams = DEFAULT_DRIVE, *,
-                control_period: float = 1e-3, servo: ServoParams | None = None,
-                moving_mass: float = MOVING_MASS, velocity_cutoff: float = 100.0
-                ) -> tuple[float, float]:
-    """(Kp, Kd) of the servo for a plant: the one derivation every evaluator uses,
-    :func:`pso_mujoco.control.servo.design_servo` (placed on the full-order sampled model;
-    the paper's plant keeps :func:`inner_loop_gains`' 60 rad/s, ζ 0.8: Kp 217 V/rad, Kd 1.70
-    V·s/rad, as ``ControllerConfig()``). ``servo``: a plant file's [servo]."""
-    design = design_servo(motor, drive, request=servo, control_period=control_period,
-                          moving_mass=moving_mass, velocity_cutoff=velocity_cutoff)
-    return design.kp, design.kd
-
-
-_DEFAULT_KP, _DEFAULT_KD = inner_loop_gains()
+_DEFAULT_KP, _DEFAULT_KD = inner_loop_gains()  # the paper's servo (control.servo)
 
 
 # --- load-cell plausibility ----------------------------------------------------------------
@@ -370,273 +253,6 @@ def bang_bang(error: np.ndarray, *, lower: float, upper: float, voltage: float) 
 
 _isfinite = math.isfinite  # bound once: the scalar tick is the in-step hot path
 
-
-def _smoothing(cutoff_hz: float, period: float) -> float:
-    """Coefficient a of y += a (x − y): the exact discrete first-order low-pass."""
-    return 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * period)
-
-
-# --- the laws, written once for floats and arrays alike ------------------------------------
-def admittance_step(m, b, k, offset, rate, error, h):
-    """Backward-Euler step of m ẍ + b ẋ + k x = e: returns (x', ẋ')."""
-    rate = (m * rate + h * (error - k * offset)) / (m + b * h + k * (h * h))
-    return offset + h * rate, rate
-
-
-def servo_voltage(kp, kd, gear, position, rate, angle, speed):
-    """Inner PD loop on the encoder: Kp (N p − θ) + Kd (N ṗ − ω̂), in V."""
-    return kp * (gear * position - angle) + kd * (gear * rate - speed)
-
-
-def direct_voltage(m, b, k, error, error_rate, error_accel):
-    """Eq. (2) read on the force error: m ë + b ė + k e, in V."""
-    return k * error + b * error_rate + m * error_accel
-
-
-# --- the law seam ------------------------------------------------------------------------
-@dataclass(frozen=True)
-class LawContext:
-    """What a law is told once, when the controller builds it."""
-
-    period: float  # s, the control period h
-    gear: float  # rad/m, encoder angle per metre of jaw travel (the plant's screw)
-    kp: float  # V/rad, the inner position servo (shared with the envelope's position mode)
-    kd: float  # V·s/rad
-    supply_voltage: float  # V, the clamp the envelope applies to the law's output
-
-
-class Signals:
-    """One tick's signals, as the envelope hands them to the law (floats, or (n,) arrays).
-
-    Updated in place every tick (no allocation): ``command`` and ``force`` (N, the
-    sampled load cell), ``error`` = command − force (N), ``angle`` (rad, the sampled
-    encoder) and ``speed`` (rad/s, the envelope's filtered encoder speed ω̂).
-    """
-
-    __slots__ = ("command", "force", "error", "angle", "speed")
-
-    def __init__(self, value=0.0) -> None:
-        self.command = self.force = self.error = self.angle = self.speed = value
-
-
-class ScalarLaw(Protocol):
-    """A law's one-plant form, on Python floats (inside ``mjcb_control``)."""
-
-    def set_params(self, values: tuple[float, ...]) -> None:
-        """The tunable parameters, in the order of the law's ParameterSpace."""
-
-    def reset(self) -> None:
-        """Start afresh: no state from earlier ticks (the envelope has reset too)."""
-
-    def update(self, signals: Signals, active: bool) -> float:
-        """Called every tick; returns the voltage (V), used where ``active`` (force mode,
-        inside the band). Bumpless entry (``active`` turning on) is the law's to handle."""
-
-    def state(self) -> dict[str, float]:
-        """The law's state variables, by name (a copy)."""
-
-
-class VectorLaw(Protocol):
-    """A law's vectorised form: arrays of shape (n,), one entry per simulation."""
-
-    def set_params(self, values: np.ndarray) -> None:
-        """Parameters of shape (dims,) for every simulation or (n, dims), in space order."""
-
-    def reset(self) -> None: ...
-
-    def update(self, signals: Signals, active: np.ndarray) -> np.ndarray:
-        """As :meth:`ScalarLaw.update`, elementwise; state changes only where active."""
-
-    def state(self) -> dict[str, np.ndarray]: ...
-
-    def load_state(self, state: Mapping[str, np.ndarray]) -> None:
-        """Set the state from :meth:`state` (of any n: it broadcasts)."""
-
-
-class ControlLaw(Protocol):
-    """A force-control law inside the error band: its parameters and its two forms.
-
-    ``parameters`` is a :class:`~pso_mujoco.control.types.ParameterSpace` (names, units,
-    bounds and the point type). The point type needs a classmethod ``from_array(values)``
-    (one value per name, in the order of ``names``) and ``as_tuple()`` (the values back,
-    in that order; the controller's ``set_params`` and the summary read it); a frozen
-    dataclass whose fields are the names, with those two methods, is the usual form
-    (``ImpedanceParams``, ``PIParams``). The space refuses a type without them when it is
-    made.
-    """
-
-    parameters: ParameterSpace
-
-    def scalar(self, context: LawContext) -> ScalarLaw: ...
-
-    def vector(self, context: LawContext, n: int) -> VectorLaw: ...
-
-
-def _check_params(values, dims: int, names: tuple[str, ...]):
-    values = np.asarray(values, dtype=float)
-    if values.shape[-1:] != (dims,) or not np.all(np.isfinite(values) & (values > 0)):
-        raise ValueError(f"parameters {', '.join(names)} must be {dims} finite values > 0, "
-                         f"got {values.tolist()!r}")
-    return values
-
-
-@dataclass(frozen=True)
-class Impedance:
-    """The paper's impedance law in the band: ``form`` "indirect" (default) or "direct".
-
-    Parameters (m, b, k) in :data:`~pso_mujoco.control.types.IMPEDANCE_SPACE`. The
-    direct form's ė and ë come from the force error's backward differences through a
-    first-order low-pass at ``error_cutoff``.
-    """
-
-    form: str = "indirect"  # "indirect" (admittance + servo) or "direct" (eq. 2 on e)
-    error_cutoff: float = 100.0  # Hz, low-pass on the force error's derivatives (direct)
-    parameters: ParameterSpace = IMPEDANCE_SPACE
-
-    def __post_init__(self) -> None:
-        if self.form not in FORMS:
-            raise ValueError(_unknown_name_message("form", self.form, FORMS))
-        _require_positive("Impedance.error_cutoff", self.error_cutoff, "Hz")
-
-    def scalar(self, context: LawContext) -> ScalarLaw:
-        if self.form == "indirect":
-            return _ScalarIndirect(context)
-        return _ScalarDirect(context, _smoothing(self.error_cutoff, context.period))
-
-    def vector(self, context: LawContext, n: int) -> VectorLaw:
-        return _VectorImpedance(context, n, form=self.form,
-                                a_error=_smoothing(self.error_cutoff, context.period))
-
-
-class _ScalarIndirect:
-    """Admittance m ẍ_r + b ẋ_r + k x_r = e around the entry point, tracked by the servo."""
-
-    __slots__ = ("ctx", "mass", "damping", "stiffness", "active", "anchor", "offset",
-                 "offset_rate")
-
-    def __init__(self, context: LawContext) -> None:
-        self.ctx = context
-        self.mass = self.damping = self.stiffness = 1.0
-        self.reset()
-
-    def set_params(self, values) -> None:
-        self.mass, self.damping, self.stiffness = (
-            float(v) for v in _check_params(values, 3, IMPEDANCE_SPACE.names))
-
-    def reset(self) -> None:
-        self.active = False
-        self.anchor = self.offset = self.offset_rate = 0.0  # m, m, m/s
-
-    def update(self, s: Signals, active: bool) -> float:
-        if not active:
-            self.active = False
-            return 0.0
-        ctx = self.ctx
-        if not self.active:  # bumpless entry: start from the plant's position and speed
-            self.anchor = s.angle / ctx.gear
-            self.offset = 0.0
-            self.offset_rate = s.speed / ctx.gear
-            self.active = True
-        self.offset, self.offset_rate = admittance_step(
-            self.mass, self.damping, self.stiffness, self.offset, self.offset_rate, s.error,
-            ctx.period)
-        return servo_voltage(ctx.kp, ctx.kd, ctx.gear, self.anchor + self.offset,
-                             self.offset_rate, s.angle, s.speed)
-
-    def state(self) -> dict[str, float]:
-        return {"anchor": self.anchor, "offset": self.offset, "offset_rate": self.offset_rate}
-
-
-class _ScalarDirect:
-    """u = m ë + b ė + k e on the filtered derivatives of the force error."""
-
-    __slots__ = ("ctx", "a_error", "mass", "damping", "stiffness", "error", "error_rate",
-                 "error_accel")
-
-    def __init__(self, context: LawContext, a_error: float) -> None:
-        self.ctx = context
-        self.a_error = a_error
-        self.mass = self.damping = self.stiffness = 1.0
-        self.reset()
-
-    set_params = _ScalarIndirect.set_params
-
-    def reset(self) -> None:
-        self.error = self.error_rate = self.error_accel = 0.0
-
-    def update(self, s: Signals, active: bool) -> float:
-        # The filters run every tick, so that they are settled when the band is entered.
-        h, a = self.ctx.period, self.a_error
-        error = s.error
-        rate = (error - self.error) / h
-        accel = (rate - self.error_rate) / h
-        self.error_accel += a * (accel - self.error_accel)
-        self.error_rate += a * (rate - self.error_rate)
-        self.error = error
-        if not active:
-            return 0.0
-        return direct_voltage(self.mass, self.damping, self.stiffness, error, self.error_rate,
-                              self.error_accel)
-
-    def state(self) -> dict[str, float]:
-        return {"error": self.error, "error_rate": self.error_rate,
-                "error_accel": self.error_accel}
-
-
-class _VectorImpedance:
-    """Both forms of :class:`Impedance` for n simulations (the reference implementation)."""
-
-    _STATE = ("active", "anchor", "offset", "offset_rate", "error", "error_rate", "error_accel")
-
-    def __init__(self, context: LawContext, n: int, *, form: str, a_error: float) -> None:
-        self.ctx, self.n, self.form, self.a_error = context, n, form, a_error
-        self.params = np.ones((n, 3))  # (m, b, k) per simulation
-        z = np.zeros
-        self.active = z(n, dtype=bool)
-        self.anchor, self.offset, self.offset_rate = z(n), z(n), z(n)  # m, m, m/s
-        self.error, self.error_rate, self.error_accel = z(n), z(n), z(n)  # e, filtered ė, ë
-
-    def set_params(self, values) -> None:
-        self.params[:] = _check_params(values, 3, IMPEDANCE_SPACE.names)
-
-    def reset(self) -> None:
-        for name in self._STATE:
-            getattr(self, name)[:] = 0
-
-    def update(self, s: Signals, active: np.ndarray) -> np.ndarray:
-        ctx = self.ctx
-        mass, damping, stiffness = self.params.T
-        if self.form == "direct":
-            h, a = ctx.period, self.a_error
-            rate = (s.error - self.error) / h
-            accel = (rate - self.error_rate) / h
-            self.error_accel += a * (accel - self.error_accel)
-            self.error_rate += a * (rate - self.error_rate)
-            self.error[:] = s.error
-            self.active[:] = active
-            return direct_voltage(mass, damping, stiffness, s.error, self.error_rate,
-                                  self.error_accel)
-        entering = active & ~self.active  # bumpless entry
-        if entering.any():
-            self.anchor[entering] = s.angle[entering] / ctx.gear
-            self.offset[entering] = 0.0
-            self.offset_rate[entering] = s.speed[entering] / ctx.gear
-        self.active[:] = active
-        offset, offset_rate = admittance_step(mass, damping, stiffness, self.offset,
-                                              self.offset_rate, s.error, ctx.period)
-        self.offset[:] = np.where(active, offset, self.offset)
-        self.offset_rate[:] = np.where(active, offset_rate, self.offset_rate)
-        return servo_voltage(ctx.kp, ctx.kd, ctx.gear, self.anchor + self.offset,
-                             self.offset_rate, s.angle, s.speed)
-
-    def state(self) -> dict[str, np.ndarray]:
-        state = {name: getattr(self, name).copy() for name in self._STATE}
-        state["params"] = self.params.copy()
-        return state
-
-    def load_state(self, state: Mapping[str, np.ndarray]) -> None:
-        for name, value in state.items():
-            getattr(self, name)[:] = value
 
 
 def _context(config: ControllerConfig, gear: float) -> LawContext:
