@@ -147,8 +147,9 @@ def build_parser(prog: str = "grip.py") -> Parser:
     p.add_argument("--controller", type=_controller, default="hybrid",
                    help="hybrid: bang-bang + PSO-tuned impedance (the paper); impedance: the same "
                         "without bang-bang; fixed: no tuning, the nominal optimum (m, b, k); "
-                        "or your law, FILE.py:Class or module:Class (bang-bang + your law, "
-                        "PSO-tuned) (default: hybrid)")
+                        "pi: bang-bang + a PSO-tuned PI force law; time-optimal: the "
+                        "switching reference, given, not tuned; or your law, FILE.py:Class or "
+                        "module:Class (bang-bang + your law, PSO-tuned) (default: hybrid)")
     p.add_argument("--impedance", type=float, nargs=3, metavar=("M", "B", "K"),
                    help="(m, b, k) of the fixed controller (default: 0.01 15.4 5.4)")
     p.add_argument("--plant", metavar="FILE",
@@ -243,9 +244,10 @@ def parse(argv: list[str], *, prog: str = "grip.py") -> argparse.Namespace:
         _check_impedance(args.impedance)
     if args.compare and args.change_to is None:
         raise UsageError("argument --compare: needs a change (--change-to and --change-at)")
-    if args.compare and args.controller == "fixed":
+    preset = CONTROLLERS.get(args.controller)  # None: a user's law, tuned
+    if args.compare and preset is not None and not preset.tuned:
         raise UsageError("argument --compare: compares a tuned controller with and without "
-                         "adaptation: not with --controller fixed")
+                         f"adaptation: not with --controller {args.controller}")
     if args.compare and args.summary:
         raise UsageError("argument --summary: not with --compare (it writes "
                          "<object>-to-<object>-compare.json)")
@@ -470,14 +472,14 @@ def _main(argv: list[str] | None, *, prog: str) -> int:
     outputs = _outputs(args, stem)
     before = {path: _mtime(path) for path in outputs}
     log_path = os.path.join(args.out, f"{stem}.log")
-    progress = Progress(iterations=0 if args.controller == "fixed" else args.iterations,
-                        runs=runs)
+    tuned = config.resolved_controller.tuned
+    progress = Progress(iterations=args.iterations if tuned else 0, runs=runs)
     with open(log_path, "w", buffering=1) as log_file:  # line-buffered: survives a crash
         def log(line: str) -> None:
             log_file.write(line + "\n")
 
         log(f"{prog} {' '.join(sys.argv[1:] if argv is None else argv)}")
-        if args.controller == "fixed":
+        if not tuned:
             plan = "no tuning (fixed gains), one grip"
         else:
             cycles = args.iterations * (args.particles + 1)

@@ -32,7 +32,7 @@ from pso_mujoco.control import ControllerConfig, ControllerPreset
 from pso_mujoco.control.cycle import GripCycle, Phase
 from pso_mujoco.control.sensors import SensorModel
 from pso_mujoco.control.types import NOMINAL_OPTIMUM, CycleResult, ImpedanceParams, Params, Trace
-from pso_mujoco.control.userlaw import batch_refusal, has_vector_form, job_controller
+from pso_mujoco.control.userlaw import batch_refusal, has_vector_form, resolve_controller
 from pso_mujoco.evaluate.faults import Fault, FaultInjector, check_faults, objects_seen
 from pso_mujoco.evaluate.metrics import best_iteration, settle_time, speed_limited_floor
 from pso_mujoco.evaluate.native_control import CONTROL_CODES
@@ -74,9 +74,9 @@ class JobConfig:
     iterations: int = 12  # PSO iterations (the paper found its optimum at the 12th)
     particles: int = 24  # the paper's swarm
     seed: int = 0
-    # A preset name: hybrid (paper), impedance (no bang-bang), fixed (no tuning); or a
-    # user's law (a ControlLaw, e.g. a pso_mujoco.Law, or "FILE.py:Class" / "module:Class"),
-    # tuned, with the bang-bang envelope.
+    # A preset name of control.CONTROLLERS: hybrid (paper), impedance (no bang-bang), fixed
+    # (no tuning), pi, time-optimal (given, not tuned); or a user's law (a ControlLaw, e.g.
+    # a pso_mujoco.Law, or "FILE.py:Class" / "module:Class"), tuned, with bang-bang.
     controller: str | object = "hybrid"
     fixed: ImpedanceParams = DEFAULT_FIXED  # (m, b, k) of the fixed controller
     change_to: str | None = None  # spring object swapped in before iteration change_at
@@ -128,7 +128,9 @@ class JobConfig:
         except ValueError as error:
             where = f"plant file {spec.source}" if spec.source else "PlantSpec"
             raise ValueError(f"{where}: {error}") from None
-        preset = job_controller(self.controller)  # a file or module law is loaded once, here
+        preset = resolve_controller(self.controller)  # a file or module law: loaded once, here
+        if preset.for_motor is not None:  # its law on this plant's motor (time-optimal)
+            preset = dataclasses.replace(preset, law=preset.law_for(spec.motor), for_motor=None)
         object.__setattr__(self, "resolved_controller", preset)
         if self.tuner not in TUNERS:
             raise ValueError(_unknown_name_message("tuner", self.tuner, TUNERS))
@@ -520,11 +522,15 @@ def _frozen_iteration(index, evaluator, params, on_cycle) -> IterationReport:
 
 
 def _fallback(config: JobConfig) -> Params:
-    """The parameters of a run no particle scored in (and of the fixed controller): the
-    fixed (m, b, k) for the impedance law, a user's law's geometric box centre."""
-    space = config.resolved_controller.law.parameters
+    """The parameters of a run no particle scored in (and of a controller that is not
+    tuned): the fixed (m, b, k) for the impedance law, a preset's given ones for another
+    law, else the law's geometric box centre."""
+    preset = config.resolved_controller
+    space = preset.law.parameters
     if isinstance(config.fixed, space.type):
         return config.fixed
+    if preset.given is not None:
+        return preset.given
     return space.make([math.sqrt(lo * hi) if lo > 0 else (lo + hi) / 2
                        for lo, hi in zip(space.lower, space.upper, strict=True)])
 
@@ -868,8 +874,9 @@ def grip(*, object: str | ObjectParams = "soft", controller: str | object = "hyb
     ``object``, then grip with the best. Every argument is checked by :class:`JobConfig`
     (the command line's checks): a bad one raises one ValueError naming it.
 
-    ``controller``: a preset name ("hybrid", "impedance", "fixed"), a law object (a
-    :class:`pso_mujoco.Law`, or any ControlLaw), or "FILE.py:Class" / "module:Class".
+    ``controller``: a preset name of ``pso_mujoco.CONTROLLERS`` ("hybrid", "impedance",
+    "fixed", "pi", "time-optimal"), a law object (a :class:`pso_mujoco.Law`, or any
+    ControlLaw), or "FILE.py:Class" / "module:Class".
     ``out``: a folder to write the summary, figure and trace CSV into (and the video with
     ``video=True``), each atomically; None writes nothing.
     """

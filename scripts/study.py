@@ -31,9 +31,9 @@ import sys
 from pathlib import Path
 
 from pso_mujoco.cliargs import ExitParser
+from pso_mujoco.control import CONTROLLERS
 from pso_mujoco.evaluate.protocol import MODES
 from pso_mujoco.interrupt import exit_code, stoppable
-from pso_mujoco.studies.controllers import CONTROLLERS
 from pso_mujoco.studies.runner import (
     BACKENDS,
     GRID_PLANTS,

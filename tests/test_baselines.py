@@ -10,11 +10,17 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
 
-from pso_mujoco.control import ControllerConfig, HybridForceController, ScalarHybridForceController
+from pso_mujoco.control import (
+    CONTROLLERS,
+    ControllerConfig,
+    HybridForceController,
+    ScalarHybridForceController,
+)
 from pso_mujoco.control.baselines import (
     PI_SPACE,
     TIME_OPTIMAL_DEFAULT,
@@ -24,9 +30,12 @@ from pso_mujoco.control.baselines import (
     TimeOptimal,
     TimeOptimalParams,
 )
+from pso_mujoco.control.types import NOMINAL_OPTIMUM
+from pso_mujoco.control.userlaw import resolve_controller as controller
 from pso_mujoco.evaluate.metrics import speed_limited_floor
 from pso_mujoco.model.params import DEFAULT_DRIVE, TABLE_I, object_params
-from pso_mujoco.studies.controllers import CONTROLLERS, controller
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 #: Stated factors: the time-optimal reference's hold ISE over the floor, ideal sensors.
 #: Measured 1.05 (soft: its spring slows the jaw 7 % at 10 N), 1.01 (nominal), 1.08 (hard:
@@ -93,13 +102,26 @@ def test_parameter_spaces_have_units_and_bounds():
         law.set_params((1.0, -2.0))
 
 
-def test_registry_adds_the_baselines_to_the_jobs_presets():
+def test_one_registry_of_controllers_for_the_job_and_the_studies():
     assert list(CONTROLLERS) == ["hybrid", "impedance", "fixed", "pi", "time-optimal"]
     assert controller("pi").tuned and controller("pi").law == PIForce()
     assert not controller("time-optimal").tuned
     assert controller("time-optimal").given == TIME_OPTIMAL_DEFAULT
     with pytest.raises(ValueError, match="did you mean 'time-optimal'"):
         controller("time-optimum")
+    # the job takes every name of the one registry: the baselines too, with their given
+    # parameters and (time-optimal) the law on the plant's own motor
+    from pso_mujoco import cli
+    from pso_mujoco.job import JobConfig, _fallback
+    from pso_mujoco.model.plantfile import load_plant
+
+    assert cli.CONTROLLER_NAMES == tuple(CONTROLLERS)
+    spec = load_plant(os.path.join(ROOT, "examples", "gearmotor.toml"))
+    config = JobConfig(controller="time-optimal", plant=spec)
+    assert _fallback(config) == TIME_OPTIMAL_DEFAULT
+    assert config.resolved_controller.law == TimeOptimal(motor=spec.motor)
+    assert JobConfig(controller="pi").resolved_controller.law == PIForce()
+    assert _fallback(JobConfig(controller="fixed")) == NOMINAL_OPTIMUM
 
 
 @pytest.mark.parametrize("name", ["soft", "nominal", "hard"])

@@ -55,6 +55,9 @@ LAYERS = {"atomic": 0, "interrupt": 0, "provenance": 0, "model": 0, "models": 0,
           "render": 5, "cliargs": 5, "cli": 6, "rigcli": 6, "__main__": 6,
           "commands": 7}
 PURE = ["pso_mujoco.interrupt", "pso_mujoco.provenance", "pso_mujoco.control",
+        "pso_mujoco.control.protocol", "pso_mujoco.control.impedance",
+        "pso_mujoco.control.controller", "pso_mujoco.control.servo",
+        "pso_mujoco.evaluate.metrics",
         "pso_mujoco.control.cycle",
         "pso_mujoco.control.sensors", "pso_mujoco.firmware", "pso_mujoco.firmware.cross",
         "pso_mujoco.control.types", "pso_mujoco.control.userlaw", "pso_mujoco.tune.pso",
@@ -62,7 +65,7 @@ PURE = ["pso_mujoco.interrupt", "pso_mujoco.provenance", "pso_mujoco.control",
         "pso_mujoco.model.params", "pso_mujoco.model.paper_plant", "pso_mujoco.model.analytic",
         "pso_mujoco.evaluate.protocol", "pso_mujoco.evaluate.faults", "pso_mujoco.tune.tuners",
         "pso_mujoco.control.baselines", "pso_mujoco.studies.scenarios",
-        "pso_mujoco.studies.controllers", "pso_mujoco.studies.toy", "pso_mujoco.studies.runner",
+        "pso_mujoco.studies.toy", "pso_mujoco.studies.runner",
         "pso_mujoco.studies.tables", "pso_mujoco.studies.suites", "pso_mujoco.rig.protocol",
         "pso_mujoco.rig.server", "pso_mujoco.rig.host"]
 
@@ -178,8 +181,8 @@ def test_a_users_evaluator_is_driven_by_the_unchanged_tuner():
 
 
 # --- a user's control law -----------------------------------------------------------------
-# PIForce (pso_mujoco.control.baselines) is a law outside control/impedance.py, plugged in through the
-# ControlLaw seam alone: PI_SPACE for its parameters, a scalar and a vector form.
+# PIForce (pso_mujoco.control.baselines) is a law outside control/impedance.py, plugged in
+# through the ControlLaw seam alone: PI_SPACE for its parameters, a scalar and a vector form.
 
 
 def test_pi_law_scalar_and_vector_forms_agree_in_the_envelope():

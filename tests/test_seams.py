@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from pso_mujoco.control.baselines import TimeOptimal
+from pso_mujoco.control.userlaw import resolve_controller as controller
 from pso_mujoco.evaluate.metrics import speed_limited_floor
 from pso_mujoco.model import plantfile
 from pso_mujoco.model.identify import MOTOR_KEYS, Rig, fit
 from pso_mujoco.model.params import TABLE_I
 from pso_mujoco.model.plantfile import format_key, load_plant, parse_plant
-from pso_mujoco.studies.controllers import controller
 from pso_mujoco.studies.runner import Grid, Study, StudyError, expand, simulate, validate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pso_mujoco.control.controller import CONTROLLERS, ControllerPreset
 from pso_mujoco.control.types import ImpedanceParams
 from pso_mujoco.control.userlaw import Law, Param
 from pso_mujoco.model.params import object_params
 from pso_mujoco.studies import runner
-from pso_mujoco.studies.controllers import CONTROLLERS, StudyController
 from pso_mujoco.studies.runner import RunConfig
 from pso_mujoco.studies.scenarios import SCENARIOS, Scenario
 from pso_mujoco.tune.tuners import TUNERS
@@ -77,7 +77,7 @@ CONTROLLER_CHANGES = {
     "identity": {"class": "examples/p_law.py:PLaw", "repr": "PLaw()", "source_sha256": "0"},
 }
 #: Not part of what a run is: the words that describe a controller (its definition is the
-#: law, envelope, tuned and given parameters: runner.py's docstring, StudyController.as_dict),
+#: law, envelope, tuned and given parameters: runner.py's docstring, ControllerPreset.as_dict),
 #: and ``for_motor``, the code that makes the time-optimal law for the run's motor: the
 #: motor is keyed, as the run's plant file's text.
 CONTROLLER_NOT_KEYED = {"description", "for_motor"}
@@ -91,7 +91,7 @@ def test_the_change_tables_cover_every_field():
     """A field added to a dataclass must be given a change here (and so be keyed)."""
     assert set(RUN_CHANGES) == _field_names(RunConfig)
     assert set(SCENARIO_CHANGES) == _field_names(Scenario)
-    assert set(CONTROLLER_CHANGES) | CONTROLLER_NOT_KEYED == _field_names(StudyController)
+    assert set(CONTROLLER_CHANGES) | CONTROLLER_NOT_KEYED == _field_names(ControllerPreset)
     assert RUN_CHANGES["tuner"] in TUNERS and RUN_CHANGES["controller"] in CONTROLLERS
 
 
@@ -135,7 +135,7 @@ def test_every_controller_definition_field_changes_the_key(name, monkeypatch):
     replaced = dataclasses.replace(controller, **{name: value})
     monkeypatch.setitem(CONTROLLERS, base.controller, replaced)  # the registry the key reads
     assert base.study_controller is replaced
-    assert base.key != before, f"StudyController.{name} is not part of the run key"
+    assert base.key != before, f"ControllerPreset.{name} is not part of the run key"
 
 
 class _Gain(Law):

@@ -51,14 +51,16 @@ finite for every finite input, and for non-finite ones (tests/test_properties.py
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
+from pso_mujoco.control.baselines import TIME_OPTIMAL_DEFAULT, PIForce, TimeOptimal
 from pso_mujoco.control.impedance import Impedance
 from pso_mujoco.control.protocol import ControlLaw, LawContext, Signals
 from pso_mujoco.control.servo import _smoothing, inner_loop_gains, servo_gains, servo_voltage
+from pso_mujoco.control.types import NOMINAL_OPTIMUM, Params
 from pso_mujoco.model.params import (
     DEFAULT_DRIVE,
     LOAD_CELL_RATING_N,
@@ -521,19 +523,66 @@ class ScalarHybridForceController:
         return out
 
 
-# --- the controllers a job can run -------------------------------------------------------
+# --- the named controllers: the one registry of the job, the command lines and the studies ---
 @dataclass(frozen=True)
 class ControllerPreset:
-    """A named controller: a law, with or without the bang-bang envelope, tuned or fixed."""
+    """A named controller: a law, with or without the bang-bang envelope, tuned or given.
+
+    The one type of a controller everywhere (the job, ``grip.py --controller``, a study's
+    grid): a preset of :data:`CONTROLLERS`, or a user's law made one by
+    :func:`pso_mujoco.control.userlaw.resolve_controller`.
+    """
 
     name: str
     law: ControlLaw
     bang_bang: bool  # the bang-bang envelope outside the error band
     tuned: bool  # False: the non-adaptive controller, its parameters given and never tuned
     description: str
+    given: Params | None = None  # the parameters of a controller that is not tuned
+    # The law on a plant with its own motor (None: ``law`` whatever the motor): the
+    # time-optimal reference's feed-forward is the motor's (top speed, pole, holding volts).
+    for_motor: Callable[[MotorParams], ControlLaw] | None = None
+    # A user's law: its class, repr and source's hash (userlaw.law_identity), part of a
+    # study run's key (None for the presets: their keys as before).
+    identity: dict | None = None
+
+    def __post_init__(self) -> None:
+        if not self.tuned and self.given is None:
+            raise ValueError(f"controller {self.name!r} is not tuned: give its parameters")
+
+    def law_for(self, motor: MotorParams) -> ControlLaw:
+        """The law to run on a plant with ``motor`` (``law`` itself on the paper's)."""
+        if self.for_motor is None:
+            return self.law
+        return self.for_motor(motor)
+
+    def as_dict(self) -> dict:
+        """What identifies it in a study run's key: its law (repr), envelope, parameters."""
+        out = {"name": self.name, "law": repr(self.law), "bang_bang": self.bang_bang,
+               "tuned": self.tuned,
+               "given": None if self.given is None else list(self.given.as_tuple())}
+        if self.identity is not None:
+            out["identity"] = self.identity
+        return out
 
 
-#: The controllers of ``grip.py --controller`` and the job, in their natural order.
+def _time_optimal(motor: MotorParams) -> ControlLaw:
+    return TimeOptimal(motor=motor)
+
+
+#: Every named controller, in its natural order: the job's and ``grip.py --controller``'s,
+#: ``study.py --controllers``' and a study grid's.
+#:
+#: ==============  ===========================================================================
+#: name            what
+#: ==============  ===========================================================================
+#: hybrid          bang-bang + the tuned impedance (the paper)
+#: impedance       the tuned impedance without bang-bang
+#: fixed           the hybrid with given (m, b, k) (the nominal optimum), never tuned
+#: pi              bang-bang + a tuned PI force law (kp, ki)
+#: time-optimal    bang-bang + the time-optimal switching reference, its settings given,
+#:                 never tuned: the physical floor's witness
+#: ==============  ===========================================================================
 CONTROLLERS: dict[str, ControllerPreset] = {
     preset.name: preset for preset in (
         ControllerPreset(name="hybrid", law=Impedance(), bang_bang=True, tuned=True,
@@ -541,6 +590,12 @@ CONTROLLERS: dict[str, ControllerPreset] = {
         ControllerPreset(name="impedance", law=Impedance(), bang_bang=False, tuned=True,
                          description="the same without bang-bang"),
         ControllerPreset(name="fixed", law=Impedance(), bang_bang=True, tuned=False,
+                         given=NOMINAL_OPTIMUM,
                          description="no tuning: the hybrid controller with given (m, b, k)"),
+        ControllerPreset(name="pi", law=PIForce(), bang_bang=True, tuned=True,
+                         description="bang-bang + a tuned PI force law"),
+        ControllerPreset(name="time-optimal", law=TimeOptimal(), bang_bang=True, tuned=False,
+                         given=TIME_OPTIMAL_DEFAULT, for_motor=_time_optimal,
+                         description="bang-bang + the time-optimal switching reference"),
     )
 }

@@ -33,7 +33,7 @@ from pso_mujoco.control.types import ParameterSpace
 from pso_mujoco.model.params import _unknown_name_message
 
 __all__ = ["Law", "Param", "batch_refusal", "controller_law", "has_vector_form", "is_law_spec",
-           "job_controller", "law_identity", "law_label", "load_law"]
+           "resolve_controller", "law_identity", "law_label", "load_law"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -278,9 +278,11 @@ def controller_law(value) -> ControlLaw | None:
     return _check_law(value, "controller")
 
 
-def job_controller(value) -> ControllerPreset:
-    """The job's controller: a preset of CONTROLLERS by name, or a user's law (by object,
-    ``FILE.py:Class`` or ``module:Class``) with the bang-bang envelope, tuned."""
+def resolve_controller(value) -> ControllerPreset:
+    """A controller, as the job and the studies take it (the one rule): a preset of
+    CONTROLLERS by name (a "did you mean" on a typo), or a user's law (an object,
+    ``FILE.py:Class`` or ``module:Class``) with the bang-bang envelope, tuned, its
+    identity (class, repr, source's hash) kept for a study run's key."""
     law = controller_law(value)
     if law is None:
         if value not in CONTROLLERS:
@@ -288,4 +290,5 @@ def job_controller(value) -> ControllerPreset:
         return CONTROLLERS[value]
     label = law_label(law)
     return ControllerPreset(name=label, law=law, bang_bang=True, tuned=True,
-                            description=f"bang-bang + the PSO-tuned {label}")
+                            description=f"bang-bang + the PSO-tuned {label}",
+                            identity=law_identity(law))

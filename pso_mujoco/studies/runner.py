@@ -4,7 +4,7 @@ full configuration, run on local processes or on Ray, resumable, with one tidy t
 **A study** (:class:`Study`) is a name and one or more :class:`Grid`: scenarios
 (:data:`~pso_mujoco.studies.scenarios.SCENARIOS`), tuners
 (:data:`~pso_mujoco.tune.tuners.TUNERS`), controllers
-(:data:`~pso_mujoco.studies.controllers.CONTROLLERS`) and seeds, with the budget
+(:data:`~pso_mujoco.control.controller.CONTROLLERS`) and seeds, with the budget
 (``iterations`` × ``particles`` grip cycles, plus one re-run of the best per iteration
 from the second), the plant (``mujoco``, or the pure-numpy ``toy``) and the mode
 (``online``: one running plant, as on hardware; ``batch``: every cycle from the same held
@@ -82,15 +82,14 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from pso_mujoco.atomic import atomic_output
-from pso_mujoco.control.controller import ControllerConfig
+from pso_mujoco.control.controller import ControllerConfig, ControllerPreset
 from pso_mujoco.control.types import IMPEDANCE_SPACE, NOMINAL_OPTIMUM, CycleResult
-from pso_mujoco.control.userlaw import batch_refusal, has_vector_form
+from pso_mujoco.control.userlaw import batch_refusal, has_vector_form, resolve_controller
 from pso_mujoco.evaluate.metrics import best_iteration
 from pso_mujoco.evaluate.protocol import MODES, PLANTS
 from pso_mujoco.interrupt import Terminated, deferred, process_pool, reclaim, stopping
 from pso_mujoco.model.params import _unknown_name_message
 from pso_mujoco.provenance import versions
-from pso_mujoco.studies.controllers import StudyController, study_controller
 from pso_mujoco.studies.measure import measured_cycle
 from pso_mujoco.studies.scenarios import (
     SCENARIOS,
@@ -202,7 +201,7 @@ class Grid:
     @property
     def controller_names(self) -> tuple[str, ...]:
         """The controllers as the tables name them (a user's law: FILE.py:Class)."""
-        return tuple(study_controller(value).name for value in self.controllers)
+        return tuple(resolve_controller(value).name for value in self.controllers)
 
 
 @dataclass(frozen=True)
@@ -263,8 +262,8 @@ class RunConfig:
     plant_text: str = ""  # its text ("": the paper's plant), what the run builds from
 
     @property
-    def study_controller(self) -> StudyController:
-        return study_controller(self.controller)
+    def study_controller(self) -> ControllerPreset:
+        return resolve_controller(self.controller)
 
     def as_dict(self) -> dict:
         out = asdict(self)
@@ -324,7 +323,7 @@ def _check_grid(grid: Grid, index: int) -> None:
     controllers = []
     for value in grid.controllers:
         try:
-            controllers.append(study_controller(value))
+            controllers.append(resolve_controller(value))
         except ValueError as error:
             raise StudyError(str(error)) from None
     if grid.mode == "batch":
@@ -418,7 +417,7 @@ def expand(study: Study) -> list[RunConfig]:
             scenario, file = _grid_scenario(grid, scenario_name)
             text = _plant_text(file) if file else ""
             for name in grid.controllers:
-                tuners = grid.tuners if study_controller(name).tuned else (NO_TUNER,)
+                tuners = grid.tuners if resolve_controller(name).tuned else (NO_TUNER,)
                 for tuner in tuners:
                     for seed in grid.seeds:
                         config = RunConfig(
