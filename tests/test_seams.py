@@ -15,9 +15,9 @@ from pso_mujoco.control.baselines import TimeOptimal
 from pso_mujoco.control.userlaw import resolve_controller as controller
 from pso_mujoco.evaluate.metrics import speed_limited_floor
 from pso_mujoco.model import plantfile
-from pso_mujoco.model.identify import MOTOR_KEYS, Rig, fit
+from pso_mujoco.model.identify import Rig, fit
 from pso_mujoco.model.params import TABLE_I
-from pso_mujoco.model.plantfile import format_key, load_plant, parse_plant
+from pso_mujoco.model.plantfile import MOTOR_KEYS, format_key, load_plant, parse_plant
 from pso_mujoco.studies.runner import Grid, Study, StudyError, expand, simulate, validate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -110,3 +110,21 @@ def test_the_identification_writes_the_keys_it_knows_and_reads_them_back(tmp_pat
     assert back.rig.moving_mass == 0.1 and "[rig]" in text
     assert "moving_mass = \"0.1 kg\"" in text
     assert plantfile.si_unit("motor", "inductance") == "H"
+
+
+def test_the_plant_file_format_has_one_writer():
+    """plantfile.format_plant writes what the reader reads (identify.py writes with it);
+    a table or key the reader does not know is refused when written, not when read."""
+    spec = load_plant(GEARMOTOR)
+    text = plantfile.format_plant(
+        [("motor", [(name, getattr(spec.motor, name), "a comment") for name in MOTOR_KEYS]),
+         ("drive", [("lead", spec.drive.lead, None),
+                    ("supply_voltage", spec.drive.supply_voltage, "given")])],
+        description="written", comments=("a header",))
+    assert text.startswith("# a header\n\ndescription = \"written\"\n\n[motor]\n")
+    back = parse_plant(text, source="written.toml")
+    assert back.motor == spec.motor and back.drive == spec.drive
+    with pytest.raises(ValueError, match="unknown table 'motr'"):
+        plantfile.format_plant([("motr", [])])
+    with pytest.raises(ValueError, match="unknown key 'motor.resistence'"):
+        plantfile.format_plant([("motor", [("resistence", 1.0, None)])])

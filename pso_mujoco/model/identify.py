@@ -70,7 +70,7 @@ from pso_mujoco.model.params import (
     DriveParams,
     MotorParams,
 )
-from pso_mujoco.model.plantfile import format_key, si_unit
+from pso_mujoco.model.plantfile import MOTOR_KEYS, format_plant, si_unit
 
 __all__ = [
     "Estimate",
@@ -78,7 +78,6 @@ __all__ = [
     "LOG_COLUMNS",
     "Log",
     "MIN_SAMPLES",
-    "MOTOR_KEYS",
     "Rig",
     "fit",
     "read_log",
@@ -108,8 +107,6 @@ POOR_WIDTH = 0.25
 #: exp(±1400), which overflows.
 UNCONSTRAINED_FACTOR = 1e3
 
-MOTOR_KEYS = ("resistance", "inductance", "torque_constant", "back_emf_constant",
-              "viscous_friction", "rotor_inertia")
 OBJECT_KEYS = ("stiffness", "damping", "contact_travel")
 #: The units of the fitted values: the plant file's own SI units where it has the key (one
 #: definition, plantfile.si_unit), the contact travel and angle offset in m and rad.
@@ -387,31 +384,28 @@ class FitResult:
             missing = [n for n in MOTOR_KEYS if self.value(n) is None]
             raise ValueError(f"no plant file: {', '.join(missing)} not identifiable from "
                              "this log")
-        lines = [f"# Identified by scripts/identify.py from {self.log.source or 'a log'}",
-                 f"# ({self.log.n} samples at {self.log.period * 1e3:.4g} ms). Values with "
-                 "their 95 % intervals; the drive is the one the log was taken with.",
-                 "", f'description = "identified from {os.path.basename(self.log.source)}"',
-                 "", "[motor]"]
-        for name in MOTOR_KEYS:
-            lines.append(self._line(name))
-        lines += ["", "[drive]", format_key("drive", "lead", drive.lead)
-                  + "  # given, not identified",
-                  format_key("drive", "supply_voltage", drive.supply_voltage) + "  # given", "",
-                  "[rig]", format_key("rig", "moving_mass", self.rig.moving_mass)
-                  + "  # given, not identified", ""]
+        given = "given, not identified"
+        tables = [("motor", [self._line(name) for name in MOTOR_KEYS]),
+                  ("drive", [("lead", drive.lead, given),
+                             ("supply_voltage", drive.supply_voltage, "given")]),
+                  ("rig", [("moving_mass", self.rig.moving_mass, given)])]
         if self.value("stiffness") is not None and self.value("damping") is not None:
-            table = f"objects.{object_name}"
-            lines += [f"[{table}]", self._line("stiffness", table),
-                      self._line("damping", table),
-                      format_key(table, "max_compression", max_compression)
-                      + "  # given, not identified"]
-        return "\n".join(lines) + "\n"
+            tables.append((f"objects.{object_name}",
+                           [self._line("stiffness"), self._line("damping"),
+                            ("max_compression", max_compression, given)]))
+        return format_plant(tables, description="identified from "
+                            + os.path.basename(self.log.source), comments=(
+                                f"Identified by scripts/identify.py from "
+                                f"{self.log.source or 'a log'}",
+                                f"({self.log.n} samples at {self.log.period * 1e3:.4g} ms). "
+                                "Values with their 95 % intervals; the drive is the one the "
+                                "log was taken with."))
 
-    def _line(self, name: str, table: str = "motor") -> str:
+    def _line(self, name: str) -> tuple[str, float, str]:
+        """(key, fitted value, its 95 % interval or status) for format_plant."""
         e = self.estimates[name]
-        interval = (f"  # 95 %: {e.low:.6g} .. {e.high:.6g}" if e.low is not None
-                    else f"  # {e.status}")
-        return format_key(table, name, e.value) + interval
+        interval = (f"95 %: {e.low:.6g} .. {e.high:.6g}" if e.low is not None else e.status)
+        return name, e.value, interval
 
 
 def _speed(log: Log) -> np.ndarray:

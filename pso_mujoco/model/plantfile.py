@@ -74,7 +74,9 @@ __all__ = [
     "STEPS_PER_ELECTRICAL_TIME_CONSTANT",
     "UNITS",
     "automatic_timestep",
+    "MOTOR_KEYS",
     "format_key",
+    "format_plant",
     "si_unit",
     "load_plant",
     "motor_value",
@@ -224,6 +226,8 @@ _TABLES = {"motor": _MOTOR, "drive": _DRIVE, "simulation": _SIMULATION,
            "sensors": _SENSORS, "screw": _SCREW, "servo": _SERVO, "rig": _RIG,
            "objects": None}
 _TOP = (*_TABLES, "description")
+#: The motor's keys, in the file's order (MotorParams' fields): what identification fits.
+MOTOR_KEYS = tuple(_MOTOR)
 _REQUIRED_TABLES = ("motor", "drive")
 
 _NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(.*?)\s*$")
@@ -870,6 +874,35 @@ def format_key(table: str, key: str, value) -> str:
     if quantity == "int":
         return f"{key} = {int(value)}"
     return f"{key} = {json.dumps(str(value))}"  # str, choice: a TOML basic string
+
+
+#: One line of a written table: (key, value, comment or None).
+KeyLine = tuple[str, object, "str | None"]
+
+
+def format_plant(tables: list[tuple[str, list[KeyLine]]], *, description: str = "",
+                 comments: tuple[str, ...] = ()) -> str:
+    """A whole plant file the reader reads back exactly: ``comments`` (a ``#`` line each),
+    the ``description``, then each ``[table]`` with its keys (:func:`format_key`; a
+    comment after the value where given). The one writer of the format (the reader's
+    tables and keys: a table or key it does not know is a ValueError); ``scripts/identify.py``
+    writes its plant files with it."""
+    lines = [f"# {line}" for line in comments]
+    if description:
+        lines += ["", format_key_top("description", description)]
+    for table, keys in tables:
+        _table_keys(table)  # the reader's "unknown table" error, keys or none
+        lines += ["", f"[{table}]"]
+        for key, value, comment in keys:
+            lines.append(format_key(table, key, value) + (f"  # {comment}" if comment else ""))
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def format_key_top(key: str, value: str) -> str:
+    """A top-level key of a plant file (only ``description`` has one)."""
+    if key != "description":
+        raise ValueError(_unknown_name_message("key", key, ["description"]))
+    return f"{key} = {json.dumps(str(value))}"
 
 
 def _to_si(number: str, factor: Decimal | float) -> float:
