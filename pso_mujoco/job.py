@@ -53,7 +53,7 @@ from pso_mujoco.model.plantfile import PlantSpec, load_plant
 from pso_mujoco.model.scene import _looks_like_path, resolve_object
 from pso_mujoco.provenance import versions
 from pso_mujoco.tune.pso import PSOConfig
-from pso_mujoco.tune.tuner import IterationReport, OnlineTuner, TunerConfig
+from pso_mujoco.tune.tuner import Change, IterationReport, OnlineTuner, TunerConfig
 from pso_mujoco.tune.tuners import TUNERS
 
 __all__ = ["CompareResult", "FinalGrip", "GripResult", "JobConfig", "JobResult", "grip",
@@ -483,42 +483,28 @@ def _learn(config: JobConfig, evaluator: Evaluator, rng, on_cycle, progress, log
                                              log_space=config.log_space),
                                tuner=config.tuner)
     tuner = OnlineTuner(evaluator=evaluator, rng=rng, config=tuner_config)
-    reports, frozen = [], None
-    for index in range(config.iterations):
-        number = index + 1
-        if config.change_at == number:
-            if not config.adapt:
-                frozen = tuner.best or _fallback(config)
-                log(f"iteration {number}: tuning stops (non-adaptive); frozen at "
-                    f"{_params_text(frozen)}")
-            evaluator.set_object(config.resolved_change)
-            log(f"iteration {number}: object changed to {config.change_to!r}")
-        if frozen is None:
-            report = tuner.step_iteration(on_cycle=on_cycle)
-        else:
-            report = _frozen_iteration(index, evaluator, frozen, on_cycle)
-        reports.append(report)
+    change = None if config.change_at is None else Change(
+        at=config.change_at, to=config.resolved_change, adapt=config.adapt,
+        fallback=_fallback(config))
+
+    def on_change(number: int, frozen) -> None:
+        if frozen is not None:
+            log(f"iteration {number}: tuning stops (non-adaptive); frozen at "
+                f"{_params_text(frozen)}")
+        log(f"iteration {number}: object changed to {config.change_to!r}")
+
+    def on_iteration(report: IterationReport) -> None:
         log(_report_line(report))
         if progress:
             progress("iteration", report)
-    best = frozen or tuner.best
+
+    reports = tuner.run(config.iterations, change=change, on_cycle=on_cycle,
+                        on_iteration=on_iteration, on_change=on_change)
+    best = tuner.frozen or tuner.best
     if best is None:  # every cycle failed: grip with the fixed default, and say so
         log("no particle scored: the final grip uses the fixed default parameters")
         best = _fallback(config)
     return reports, best
-
-
-def _frozen_iteration(index, evaluator, params, on_cycle) -> IterationReport:
-    """One cycle with the frozen (m, b, k): the non-adaptive controller after a change."""
-    (result,) = evaluator.run_cycles([params])
-    on_cycle(result)
-    cost = result.cost
-    return IterationReport(
-        iteration=index, inertia=math.nan, best_cost=cost,
-        best_fitness=1.0 / cost if cost > 0 else math.inf, best=params,
-        bangbang_fraction=result.bangbang_fraction, peak_force=result.peak_force,
-        trips=int(result.tripped), failures=int(bool(result.failed)), forgot=False,
-        reevaluated_cost=None, costs=np.array([cost]), sim_time=evaluator.time)
 
 
 def _fallback(config: JobConfig) -> Params:

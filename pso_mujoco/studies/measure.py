@@ -42,7 +42,7 @@ def learn(evaluator: Evaluator, *, rng: np.random.Generator, config: TunerConfig
     """``iterations`` of online PSO; the best-ISE curve and the learning's safety figures."""
     tuner = OnlineTuner(evaluator=evaluator, rng=rng, config=config)
     cycles: list[CycleResult] = []
-    curve = [tuner.step_iteration(on_cycle=cycles.append).best_cost for _ in range(iterations)]
+    curve = [r.best_cost for r in tuner.run(iterations, on_cycle=cycles.append)]
     return tuner, {
         "curve": curve,
         "found": last_gain_iteration(curve),

@@ -98,7 +98,7 @@ from pso_mujoco.studies.scenarios import (
     split_plant_scenario,
 )
 from pso_mujoco.tune.pso import PSOConfig
-from pso_mujoco.tune.tuner import OnlineTuner, TunerConfig
+from pso_mujoco.tune.tuner import Change, OnlineTuner, TunerConfig
 from pso_mujoco.tune.tuners import TUNERS
 
 __all__ = ["BACKENDS", "GRID_PLANTS", "NO_TUNER", "RECORD_FIELDS", "SCHEMA", "Definition",
@@ -577,12 +577,12 @@ def simulate(config: RunConfig) -> dict:
             tuner = OnlineTuner(evaluator=evaluator, rng=tuner_rng,
                                 config=TunerConfig(pso=pso, tuner=config.tuner,
                                                    reevaluate_best=config.reevaluate_best))
-            change = s.change_iteration(config.iterations)
-            for iteration in range(1, config.iterations + 1):
-                if iteration == change:
-                    evaluator.set_object(s.final_object)
-                    change_cycle = len(cycles)
-                reports.append(tuner.step_iteration(on_cycle=cycles.append))
+            at = s.change_iteration(config.iterations)
+            changed: list[int] = []  # the cycles run before the change
+            reports = tuner.run(config.iterations, on_cycle=cycles.append,
+                                change=None if at is None else Change(at=at, to=s.final_object),
+                                on_change=lambda _number, _frozen: changed.append(len(cycles)))
+            change_cycle = changed[0] if changed else None
             best, best_ise = tuner.best, tuner.swarm.best_cost
         else:
             cycles = list(evaluator.run_cycles([c.given] * config.fixed_cycles))

@@ -37,15 +37,26 @@ import numpy as np
 
 from pso_mujoco.control.types import CycleResult, Params
 from pso_mujoco.evaluate.protocol import Evaluator
-from pso_mujoco.model.params import _unknown_name_message
+from pso_mujoco.model.params import ObjectParams, _unknown_name_message
 from pso_mujoco.tune.pso import PSOConfig, fitness_from_cost
 from pso_mujoco.tune.tuners import TUNERS, Tuner, make_tuner
 
 __all__ = [
+    "Change",
     "IterationReport",
     "OnlineTuner",
     "TunerConfig",
 ]
+
+
+@dataclass(frozen=True)
+class Change:
+    """An environment change in a tuning run (:meth:`OnlineTuner.run`)."""
+
+    at: int  # the iteration (numbered from 1) before which the object changes
+    to: ObjectParams  # the object from then on
+    adapt: bool = True  # False: tuning stops at the change, the best so far frozen
+    fallback: Params | None = None  # frozen when nothing scored before the change
 
 
 @dataclass(frozen=True)
@@ -134,6 +145,7 @@ class OnlineTuner:
                              f"{np.asarray(tuner.upper).tolist()}] is not the evaluator's "
                              f"[{lower.tolist()}, {upper.tolist()}]")
         self.swarm: Tuner = tuner
+        self.frozen: Params | None = None  # what run() froze at a non-adaptive change
 
     @property
     def tuner(self) -> Tuner:
@@ -178,20 +190,53 @@ class OnlineTuner:
             forgot=forgot, reevaluated_cost=fresh, costs=costs, sim_time=self.evaluator.time,
         )
 
-    def run(self, iterations: int, *, on_iteration: Callable[[IterationReport], None] | None = None,
-            before_iteration: Callable[[int], None] | None = None) -> list[IterationReport]:
-        """Run ``iterations`` tuner iterations; returns their reports."""
+    def run(self, iterations: int, *, change: Change | None = None,
+            on_cycle: Callable[[CycleResult], None] | None = None,
+            on_iteration: Callable[[IterationReport], None] | None = None,
+            on_change: Callable[[int, Params | None], None] | None = None
+            ) -> list[IterationReport]:
+        """Run ``iterations`` tuner iterations (numbered from 1); their reports. The one
+        tuning loop of the job, the studies and the reproduction.
+
+        ``change``: the environment changes before iteration ``change.at`` (the evaluator's
+        ``set_object``); with ``change.adapt`` False, tuning stops there: each later
+        iteration runs one cycle with the best found before it (``change.fallback`` if
+        none), frozen (non-adaptive means fixed gains). ``on_change(iteration, frozen)``
+        is told after the swap (``frozen``: None when adapting).
+        """
         if not (isinstance(iterations, int) and iterations >= 1):
             raise ValueError(f"iterations must be an int >= 1, got {iterations!r}")
-        reports = []
-        for index in range(iterations):
-            if before_iteration:
-                before_iteration(index)
-            report = self.step_iteration()
+        reports, frozen = [], None
+        for number in range(1, iterations + 1):
+            if change is not None and number == change.at:
+                if not change.adapt:
+                    frozen = self.best or change.fallback
+                self.evaluator.set_object(change.to)
+                if on_change:
+                    on_change(number, frozen)
+            if frozen is None:
+                report = self.step_iteration(on_cycle=on_cycle)
+            else:
+                report = self._frozen_iteration(number - 1, frozen, on_cycle)
             reports.append(report)
             if on_iteration:
                 on_iteration(report)
+        self.frozen = frozen
         return reports
+
+    def _frozen_iteration(self, index: int, params: Params,
+                          on_cycle: Callable[[CycleResult], None] | None) -> IterationReport:
+        """One cycle with the frozen parameters: the non-adaptive controller after a change."""
+        (result,) = self.evaluator.run_cycles([params])
+        if on_cycle:
+            on_cycle(result)
+        cost = result.cost
+        return IterationReport(
+            iteration=index, inertia=math.nan, best_cost=cost,
+            best_fitness=1.0 / cost if cost > 0 else math.inf, best=params,
+            bangbang_fraction=result.bangbang_fraction, peak_force=result.peak_force,
+            trips=int(result.tripped), failures=int(bool(result.failed)), forgot=False,
+            reevaluated_cost=None, costs=np.array([cost]), sim_time=self.evaluator.time)
 
     @property
     def best(self) -> Params | None:
