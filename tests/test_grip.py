@@ -212,7 +212,7 @@ def test_rendering_failure_keeps_summary_and_figure(tmp_path, monkeypatch, capsy
         (["--camera", "front"], "argument --camera: unknown camera 'front'"),
         (["--bogus"], "unrecognized arguments: --bogus"),
         (["--mode", "bach"], "argument --mode: unknown mode 'bach'"),
-        (["--threads", "2"], "argument --threads: only with --mode batch"),
+        (["--threads", "2"], "argument --threads: only with mode='batch', got threads=2"),
         (["--fault", "spiek:load_cell:size=3"], "argument --fault: fault 'spiek:load_cell:size=3'"
                                                 ": unknown fault kind 'spiek'"),
         (["--fault", "spike:load_cell:at=-1,size=3"], "Fault.at must be a finite number >= 0"),
@@ -312,6 +312,7 @@ def test_script_parses_without_importing_mujoco():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=ROOT, check=False)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == ("('hybrid', 'impedance', 'fixed') ('online', 'batch') "
+    assert done.stdout.strip() == ("('hybrid', 'impedance', 'fixed', 'pi', 'time-optimal') "
+                                   "('online', 'batch') "
                                    "('callback', 'native')")
     assert math.isclose(grip.LOAD_CELL_RATING_N, 147.09975)
