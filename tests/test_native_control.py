@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import mujoco
 import numpy as np
@@ -40,6 +41,7 @@ from pso_mujoco.evaluate.online import InStepEvaluator
 from pso_mujoco.model.openloop import record
 from pso_mujoco.model.params import DEFAULT_DRIVE
 from pso_mujoco.model.plant import CONTROLLER_USERDATA, Plant
+from pso_mujoco.model.scene import SceneConfig
 
 GEAR = DEFAULT_DRIVE.gear
 GOOD = ImpedanceParams(m=0.01, b=15.4, k=5.4)  # the nominal optimum
@@ -284,8 +286,17 @@ def test_what_the_c_path_does_not_cover_runs_in_python_and_says_why():
         with pytest.raises(ValueError, match="control_code"):
             InStepEvaluator(plant=plant, control_code="fortran")
     with Plant.make(object="nominal", userdata=0) as bare:
-        evaluator = InStepEvaluator(plant=bare)
+        with pytest.warns(RuntimeWarning, match="runs the Python controller: the model "
+                                                "reserves 0 doubles of mjData.userdata"):
+            evaluator = InStepEvaluator(plant=bare)  # never silent
         assert evaluator.control_code == "python" and "userdata" in evaluator.control_code_reason
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # chosen: no warning
+            assert InStepEvaluator(plant=bare, control_code="python").control_code == "python"
+    # One way to build a plant: Plant(SceneConfig) reserves the room Plant.make does.
+    with Plant(SceneConfig.make(object="nominal")) as built:
+        assert built.model.nuserdata == CONTROLLER_USERDATA
+        assert InStepEvaluator(plant=built).control_code == "c"
     assert BatchEvaluator(law=_NotImpedance()).control_code == "python"
     noisy = BatchEvaluator(sensors=SensorModel.realistic(), rng=np.random.default_rng(0))
     assert noisy.control_code == "python" and noisy.model.nuserdata == 0

@@ -13,9 +13,9 @@ runs inside ``mujoco.batch`` threads.
 its ``mjData.userdata`` as the doubles of the C struct ``pso_state`` (:data:`FIELDS`, read
 from the C source, so the two cannot disagree): nothing global, so many simulations step
 at once on several threads. A :class:`~pso_mujoco.model.plant.Plant` reserves the room
-(``Plant.make(userdata=...)``, by default
-:data:`~pso_mujoco.model.plant.CONTROLLER_USERDATA`; MuJoCo's physics never reads
-userdata: the trajectories are the same with any size). A simulation is the controller's
+(``SceneConfig.userdata``, by default :data:`~pso_mujoco.model.scene.CONTROLLER_USERDATA`,
+however the plant is built; with less, "auto" runs Python and warns; MuJoCo's physics never
+reads userdata: the trajectories are the same with any size). A simulation is the controller's
 while ``userdata[0]`` holds :data:`TAG`.
 
 **What it covers.** The paper's :class:`~pso_mujoco.control.Impedance` law (indirect and
@@ -41,6 +41,7 @@ import contextlib
 import ctypes
 import re
 import threading
+import warnings
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 
@@ -227,7 +228,10 @@ def choose(requested: str, *, law: ControlLaw, sensors: SensorModel = SensorMode
     reason = coverage(law=law, sensors=sensors, faults=faults)
     if reason is None and model is not None and model.nuserdata < SIZE:
         reason = (f"the model reserves {model.nuserdata} doubles of mjData.userdata, the C "
-                  f"controller needs {SIZE} (Plant.make(userdata=...))")
+                  f"controller needs {SIZE} (SceneConfig / Plant.make userdata=...)")
+        if requested == "auto":  # a plant built without room: said out loud, never silent
+            warnings.warn(f"control_code='auto' runs the Python controller: {reason}; give "
+                          "control_code='python' to choose it", RuntimeWarning, stacklevel=3)
     if reason is not None:
         if requested == "c":
             raise ValueError(f"control_code='c': {reason}")

@@ -45,6 +45,7 @@ from pso_mujoco.model.params import (
     spring_joint,
 )
 from pso_mujoco.model.scene import (
+    CONTROLLER_USERDATA,
     GRIPPER,
     OBJECT,
     SceneConfig,
@@ -80,11 +81,6 @@ class PlantNames:
 
 NAMES = PlantNames()
 
-#: Doubles of mjData.userdata :meth:`Plant.make` reserves by default: room for the in-step
-#: C controller's state (pso_mujoco.evaluate.native_control: one simulation's controller,
-#: cycle and particle). MuJoCo's physics never reads userdata: the trajectories are the
-#: same with any size (tests/test_pinned.py).
-CONTROLLER_USERDATA = 96
 
 
 class Plant(callbacks.CallbackScope):
@@ -133,7 +129,8 @@ class Plant(callbacks.CallbackScope):
              userdata: int = CONTROLLER_USERDATA, **config) -> Plant:
         """A plant from an object name (or a user object's MJCF path) and keyword options of
         :class:`SceneConfig`. ``userdata``: doubles of mjData.userdata to reserve (room for
-        the C controller; 0: none, the Python controller then runs)."""
+        the C controller, SceneConfig's default; 0: none, and an evaluator asked for "auto"
+        runs Python and warns)."""
         return cls(SceneConfig.make(object=object, motor=motor, userdata=userdata, **config),
                    current_update=current_update, motor_code=motor_code)
 

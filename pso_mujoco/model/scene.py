@@ -94,6 +94,13 @@ OBJECT = "object/"
 _OBJECT_FILES = {"spring": "spring_pad.xml", "flex": "sponge.xml", "sls": "spring_pad.xml"}
 
 
+#: Doubles of mjData.userdata every plant reserves by default (SceneConfig.userdata): room
+#: for the in-step C controller's state (pso_mujoco.evaluate.native_control: one
+#: simulation's controller, cycle and particle). MuJoCo's physics never reads userdata:
+#: the trajectories are the same with any size (tests/test_native_control.py).
+CONTROLLER_USERDATA = 96
+
+
 @dataclass(frozen=True)
 class SceneConfig:
     """Everything that decides the compiled model."""
@@ -104,8 +111,10 @@ class SceneConfig:
     drive: DriveParams = DEFAULT_DRIVE
     sim: SimParams = DEFAULT_SIM
     # Doubles of mjData.userdata (<size nuserdata>): room for an in-step C controller's
-    # state (pso_mujoco.evaluate.native_control). MuJoCo's physics never reads it.
-    userdata: int = 0
+    # state (pso_mujoco.evaluate.native_control). MuJoCo's physics never reads it. Every
+    # plant reserves it unless told otherwise: however a plant is built (Plant.make or
+    # Plant(SceneConfig...)), the C controller has its room; 0 is a deliberate choice.
+    userdata: int = CONTROLLER_USERDATA
     # Issue 14's drive realism, off (None) by default: the model is then unchanged.
     current_limit: CurrentLimit | None = None  # the driver's |i| <= I_max
     thermal: ThermalParams | None = None  # motor heating: R(T) and the winding's temperature
@@ -158,7 +167,7 @@ class SceneConfig:
     @classmethod
     def make(cls, *, object: str | ObjectParams = "nominal", motor: str = "callback",
              motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
-             sim: SimParams = DEFAULT_SIM, userdata: int = 0,
+             sim: SimParams = DEFAULT_SIM, userdata: int = CONTROLLER_USERDATA,
              current_limit: CurrentLimit | float | None = None,
              thermal: ThermalParams | None = None,
              screw: ScrewParams = IDEAL_SCREW, moving_mass: float = MOVING_MASS,
@@ -269,7 +278,7 @@ def standalone_mjcf(object: str | ObjectParams = "nominal") -> str:
     (``python -m mujoco.viewer --mjcf=models/scene_native.xml``), and the motor's
     control is the terminal voltage (V).
     """
-    config = SceneConfig.make(object=object, motor="native")
+    config = SceneConfig.make(object=object, motor="native", userdata=0)  # MuJoCo's alone
     spec = build_spec(config)
     # Authored form: default classes, <dcmotor>, xyaxes/zaxis and full-precision numbers
     # (the compiled form rounds to 6 digits, which moves the gear and the damping).
