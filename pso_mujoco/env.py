@@ -63,7 +63,7 @@ from pso_mujoco.control.types import NOMINAL_OPTIMUM, ImpedanceParams, control_s
 from pso_mujoco.evaluate.online import InStepControl
 from pso_mujoco.model.params import LOAD_CELL_RATING_N, ObjectParams, _unknown_name_message
 from pso_mujoco.model.plant import Plant
-from pso_mujoco.model.plantfile import PlantSpec, load_plant
+from pso_mujoco.model.plantfile import PlantSpec, plant_spec
 from pso_mujoco.model.scene import set_jaw_travel
 
 __all__ = [
@@ -409,8 +409,7 @@ def load(*, object: str | ObjectParams = "nominal", action: str = "voltage",
                      time_limit=time_limit, task=task)
     random_state = _random_state(random)
     task_config = GripTaskConfig() if task is None else task
-    spec = (plant if isinstance(plant, PlantSpec)
-            else PlantSpec() if plant is None else load_plant(plant))
+    spec = plant_spec(plant)  # a file's path is read here, the boundary
     if spec.sensors:
         raise ValueError(f"plant {spec.source or '(PlantSpec)'}: sets [sensors], which the "
                          "environment does not model (it observes the true load cell and "

@@ -49,7 +49,7 @@ from pso_mujoco.model.params import (
     object_params,
 )
 from pso_mujoco.model.plant import Plant
-from pso_mujoco.model.plantfile import PlantSpec, load_plant
+from pso_mujoco.model.plantfile import PlantSpec, plant_spec
 from pso_mujoco.model.scene import _looks_like_path, resolve_object
 from pso_mujoco.provenance import versions
 from pso_mujoco.tune.pso import PSOConfig
@@ -92,10 +92,11 @@ class JobConfig:
     faults: tuple[Fault, ...] = ()  # injected into learning and the final grip
     mode: str = "online"  # online (one running plant) or batch (mujoco.batch, native motor)
     threads: int = 1  # batch mode: threads of the batch
-    # The plant: a plant file's path or a PlantSpec (None: the paper's plant, today's
-    # default). Its motor, drive and step build every plant, its servo gains and supply the
-    # controller, its [sensors] (if any) the sensors, its objects are named like built-ins.
-    plant: PlantSpec | str | os.PathLike | None = None
+    # The plant: a PlantSpec (None: the paper's plant, today's default; a file's path is
+    # read at the boundary: pso_mujoco.grip, grip.py --plant, load_plant). Its motor, drive
+    # and step build every plant, its servo gains and supply the controller, its [sensors]
+    # (if any) the sensors, its objects are named like built-ins.
+    plant: PlantSpec | None = None
     # Resolved once, here: the objects, plant and sensors as every layer below gets them.
     resolved_object: ObjectParams = field(init=False, repr=False, compare=False)
     resolved_change: ObjectParams | None = field(init=False, repr=False, compare=False)
@@ -448,15 +449,15 @@ def _named_object(field: str, value, spec: PlantSpec, *, paths: bool = True) -> 
 
 
 def _resolve_plant(plant) -> PlantSpec:
-    """JobConfig.plant as a PlantSpec: a plant file is read (and validated) here."""
+    """JobConfig.plant: a PlantSpec (a file is read at the boundary, where its name is
+    given: pso_mujoco.grip, grip.py --plant, pso_mujoco.load_plant), or None."""
     if plant is None:
         return PlantSpec()
     if isinstance(plant, PlantSpec):
         return plant
-    if isinstance(plant, (str, os.PathLike)):
-        return load_plant(plant)
-    raise TypeError(f"plant must be a plant file's path, a PlantSpec or None, got "
-                    f"{type(plant).__name__}")
+    raise TypeError(f"plant must be a PlantSpec or None, got {type(plant).__name__} "
+                    f"{plant!r}" + (": read the file with pso_mujoco.load_plant(path)"
+                                    if isinstance(plant, (str, os.PathLike)) else ""))
 
 
 def _log_cycle(result: CycleResult, log: Callable[[str], None]) -> None:
@@ -868,7 +869,8 @@ def grip(*, object: str | ObjectParams = "soft", controller: str | object = "hyb
     """
     if video and out is None:
         raise ValueError("video=True needs out, the folder to write it in")
-    config = JobConfig(object=object, controller=controller, plant=plant, tuner=tuner,
+    config = JobConfig(object=object, controller=controller,
+                       plant=None if plant is None else plant_spec(plant), tuner=tuner,
                        iterations=iterations, particles=particles, seed=seed)
     if out is not None:
         check_writable(os.fspath(out), "out")  # before the run, as grip.py's --out

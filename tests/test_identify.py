@@ -83,7 +83,7 @@ def test_a_noisy_log_gives_every_parameter_within_2_percent(recorded, capsys):
     found = spec.object("identified")
     assert found.stiffness == pytest.approx(800.0, rel=0.02)
     assert found.damping == pytest.approx(_pad_damping(800.0), rel=0.02)
-    config = JobConfig(plant=out, object="identified")  # servo placed, object named
+    config = JobConfig(plant=load_plant(out), object="identified")  # servo placed, object named
     assert config.resolved_object.stiffness == found.stiffness
 
 

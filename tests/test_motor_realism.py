@@ -368,15 +368,15 @@ def test_the_job_and_the_command_line_refuse_the_native_limit_with_heating(tmp_p
 
     path = tmp_path / "hot.toml"
     path.write_text(PLANT)
-    JobConfig(plant=str(path))  # the callback motor, online: fine
+    JobConfig(plant=load_plant(path))  # the callback motor, online: fine
     for options in (dict(motor="native"), dict(mode="batch")):
         with pytest.raises(ValueError, match="current limit with motor heating"):
-            JobConfig(plant=str(path), **options)
+            JobConfig(plant=load_plant(path), **options)
     for argv in (["--motor", "native"], ["--mode", "batch"]):  # JobConfig's one check
         with pytest.raises(UsageError, match=f"^argument {argv[0]}: .*current limit with"):
             _job_config(parse(["--plant", str(path), *argv]))
     path.write_text(PLANT.replace('current_limit = "3000 mA"\n', ""))
-    JobConfig(plant=str(path), mode="batch")  # heating alone runs on the dcmotor
+    JobConfig(plant=load_plant(path), mode="batch")  # heating alone runs on the dcmotor
 
 
 def test_a_recovery_reset_keeps_the_winding_hot_and_reset_cools_it():

@@ -20,6 +20,7 @@ from pso_mujoco.control.servo import inner_loop_gains, servo_gains
 from pso_mujoco.evaluate.batch import BatchEvaluator
 from pso_mujoco.evaluate.online import InStepEvaluator
 from pso_mujoco.job import JobConfig
+from pso_mujoco.model import plantfile
 from pso_mujoco.model.params import (
     DEFAULT_DRIVE,
     DEFAULT_SIM,
@@ -237,19 +238,29 @@ def test_evaluators_build_the_controller_from_the_plant():
 
 # --- the job, the command line, the environment --------------------------------------------
 def test_job_config_takes_a_plant_file(tmp_path):
-    config = JobConfig(object="foam", plant=GEARMOTOR, change_to="soft", change_at=1,
+    config = JobConfig(object="foam", plant=load_plant(GEARMOTOR), change_to="soft", change_at=1,
                        iterations=1)
     assert config.resolved_object.stiffness == 400.0
     assert config.resolved_object.damping == _pad_damping(400.0)
     assert config.resolved_plant == load_plant(GEARMOTOR)
     path = _write(tmp_path, MOTOR + DRIVE + '[sensors]\nforce_noise = "0.03 N"\n')
-    assert JobConfig(plant=path).resolved_sensors == SensorModel(force_noise=0.03)
+    assert JobConfig(plant=load_plant(path)).resolved_sensors == SensorModel(force_noise=0.03)
     with pytest.raises(ValueError, match=r"\[sensors\]; give sensors there or here"):
-        JobConfig(plant=path, sensors=SensorModel.realistic())
+        JobConfig(plant=load_plant(path), sensors=SensorModel.realistic())
     bad = _write(tmp_path, MOTOR + DRIVE + '[servo]\nbandwidth = "2 kHz"\n')
     with pytest.raises(ValueError, match=r"^plant file .*plant.toml: servo: a bandwidth of "
                                          r"1.257e\+04 rad/s is more than"):
-        JobConfig(plant=bad)
+        JobConfig(plant=load_plant(bad))
+    # plant= is one type below the boundary: a path is read once, where it is given
+    with pytest.raises(TypeError, match=r"plant must be a PlantSpec or None, got str .*"
+                                        r"pso_mujoco.load_plant\(path\)"):
+        JobConfig(plant=GEARMOTOR)
+    assert plantfile.plant_spec(GEARMOTOR) == load_plant(GEARMOTOR)
+    assert plantfile.plant_spec(None) == PlantSpec()
+    spec = load_plant(GEARMOTOR)
+    assert plantfile.plant_spec(spec) is spec
+    with pytest.raises(TypeError, match="got int"):
+        plantfile.plant_spec(3)
 
 
 @pytest.mark.parametrize(("edit", "message"), [

@@ -81,6 +81,7 @@ __all__ = [
     "load_plant",
     "motor_value",
     "parse_plant",
+    "plant_spec",
     "plausibility",
     "timestep_problem",
 ]
@@ -463,6 +464,21 @@ def plausibility(spec: PlantSpec) -> tuple[str, ...]:
                    f"{_si(m.electrical_time_constant, 's')}) is below {_si(SLOW_STEP, 's')}: "
                    f"{round(period / spec.sim.timestep)} steps per control period, a slow run")
     return tuple(out)
+
+
+def plant_spec(plant: PlantSpec | str | os.PathLike | None) -> PlantSpec:
+    """The one place a ``plant=`` argument becomes a PlantSpec, at the boundary
+    (``pso_mujoco.grip``, ``env.load``): a plant file's path is read (:func:`load_plant`),
+    a PlantSpec is itself, None is the paper's plant. Below the boundary every layer takes
+    a PlantSpec only."""
+    if plant is None:
+        return PlantSpec()
+    if isinstance(plant, PlantSpec):
+        return plant
+    if isinstance(plant, (str, os.PathLike)):
+        return load_plant(plant)
+    raise TypeError(f"plant must be a plant file's path, a PlantSpec or None, got "
+                    f"{type(plant).__name__}")
 
 
 def load_plant(path: str | os.PathLike) -> PlantSpec:
