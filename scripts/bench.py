@@ -18,7 +18,7 @@ and writes them as JSON and as a markdown table with the targets (PASS/MISS)::
     python scripts/bench.py --only rig       # one measurement (here: 24 x 12 through the
                                              # virtual rig against in process): JSON, no file
 
-The measurements and the speed targets live in ``pso_mujoco/studies/benchmark.py``,
+The measurements and the speed targets live in ``pso_mujoco/benchmark.py``,
 not in the tests (developers' guide).
 """
 
@@ -28,8 +28,8 @@ import json
 import sys
 from pathlib import Path
 
+from pso_mujoco.benchmark import FULL, MEASUREMENTS, QUICK, markdown, run, workload, write
 from pso_mujoco.cliargs import ExitParser
-from pso_mujoco.studies.benchmark import FULL, MEASUREMENTS, QUICK, markdown, run, workload, write
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "docs" / "performance.json"

@@ -108,7 +108,7 @@ def test_compare_writes_one_figure_video_and_summary(tmp_path):
 
 
 def test_bench_quick_is_a_smoke_run_without_verdicts():
-    from pso_mujoco.studies.benchmark import targets
+    from pso_mujoco.benchmark import targets
 
     swarm = {"us_per_sim_step": 9.0, "rollout_us_per_sim_step": 1.0}
     tuned = {"wall_s": 99.0, "limit_s": 1.0}

@@ -1,4 +1,4 @@
-"""The benchmark: every simulation path against the physics limit, on this machine.
+"""The speed harness: every simulation path against the physics limit, on this machine.
 
 One :func:`run` measures:
 
@@ -24,7 +24,8 @@ One :func:`run` measures:
 
 and :func:`targets` sets them against the speed targets (PASS/MISS), which live here,
 not in the tests (developers' guide). :func:`markdown` is the report;
-``scripts/bench.py`` is its command line. Every measurement grips the nominal object
+``scripts/bench.py`` is its command line. A harness, not a study: it sits above the studies
+(it times the study runner), beside the job. Every measurement grips the nominal object
 with the nominal optimum (:data:`~pso_mujoco.control.types.NOMINAL_OPTIMUM`).
 """
 
