@@ -482,7 +482,7 @@ RUNNER_REPEATS = 3  # interleaved (direct, runner) pairs at 2 workers (1 at the 
 def runner_grid(size: Size):
     """The runner's workload, a small sweep: nominal, PSO and the hybrid, 16 seeds of
     12 × 6 online (about 2 s a run here, 80 grip cycles)."""
-    from pso_mujoco.studies.runner import Grid, Study
+    from pso_mujoco.studies.grid import Grid, Study
 
     full = size.particles >= 24
     return Study(name="bench-runner", grids=(Grid(
@@ -504,7 +504,7 @@ def _warm() -> int:
 
 def _direct_chunk(configs: list) -> float:
     """The runs called directly, one after another: their wall seconds (in the worker)."""
-    from pso_mujoco.studies.runner import simulate
+    from pso_mujoco.studies.run import simulate
 
     start = time.perf_counter()
     for config in configs:
@@ -515,11 +515,11 @@ def _direct_chunk(configs: list) -> float:
 def runner_overhead(size: Size, work: Workload | None = None) -> dict:
     """The study runner against calling the run function directly, and its throughput.
 
-    *Direct*: :func:`~pso_mujoco.studies.runner.simulate` of every run of
+    *Direct*: :func:`~pso_mujoco.studies.run.simulate` of every run of
     :func:`runner_grid`: at 1 worker one after another in this process; at 2 workers on 2
     processes that are already started and warm (imports and C libraries loaded), each
     calling it on half of the runs (the evaluator's work, on the same hardware, nothing
-    else). *Runner*: :func:`~pso_mujoco.studies.runner.run_study` of the same grid (no
+    else). *Runner*: :func:`~pso_mujoco.studies.engine.run_study` of the same grid (no
     report) on 1 process (this one), 2 local processes ('spawn', their start and imports
     counted against the runner) and an embedded Ray with 2 CPUs (Ray's own start timed
     apart). At 2 local workers :data:`RUNNER_REPEATS` interleaved (direct, runner) pairs
@@ -537,7 +537,8 @@ def runner_overhead(size: Size, work: Workload | None = None) -> dict:
     import tempfile
     from concurrent.futures import ProcessPoolExecutor
 
-    from pso_mujoco.studies.runner import expand, run_study
+    from pso_mujoco.studies.engine import run_study
+    from pso_mujoco.studies.grid import expand
 
     study = runner_grid(size)
     configs = expand(study)

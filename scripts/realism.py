@@ -24,14 +24,8 @@ from pathlib import Path
 
 from pso_mujoco.cliargs import ExitParser, positive_int
 from pso_mujoco.interrupt import exit_code, stoppable
+from pso_mujoco.studies.engine import BACKENDS, StudyError, load_sessions, run_study, stored_result
 from pso_mujoco.studies.realism import RealismStudy, markdown, write_page
-from pso_mujoco.studies.runner import (
-    BACKENDS,
-    StudyError,
-    load_sessions,
-    run_study,
-    stored_result,
-)
 
 ROOT = Path(__file__).resolve().parent.parent
 PROG = "realism.py"

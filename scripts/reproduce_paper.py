@@ -33,8 +33,8 @@ from pathlib import Path
 from pso_mujoco.atomic import atomic_output
 from pso_mujoco.cliargs import ExitParser, positive_int
 from pso_mujoco.interrupt import exit_code, stoppable
+from pso_mujoco.studies.engine import BACKENDS, StudyError, load_sessions, run_study
 from pso_mujoco.studies.reproduction_study import ReproductionStudy, Settings, results_of
-from pso_mujoco.studies.runner import BACKENDS, StudyError, load_sessions, run_study
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "docs"

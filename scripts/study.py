@@ -34,16 +34,8 @@ from pso_mujoco.cliargs import ExitParser
 from pso_mujoco.control import CONTROLLERS
 from pso_mujoco.evaluate.protocol import MODES
 from pso_mujoco.interrupt import exit_code, stoppable
-from pso_mujoco.studies.runner import (
-    BACKENDS,
-    GRID_PLANTS,
-    Grid,
-    Study,
-    StudyError,
-    StudyResult,
-    run_study,
-    stored_result,
-)
+from pso_mujoco.studies.engine import BACKENDS, StudyError, StudyResult, run_study, stored_result
+from pso_mujoco.studies.grid import GRID_PLANTS, Grid, Study
 from pso_mujoco.studies.scenarios import SCENARIOS
 from pso_mujoco.tune.tuners import TUNERS
 

@@ -348,26 +348,26 @@ UNREACHABLE = {
     'UsageError: argument --compare: compares a tuned con':
         'dead code: --compare needs a change (checked before), and --controller fixed with a '
         'change is refused before it',
-    'pso_mujoco/studies/runner.py:Study.runs: '
+    'pso_mujoco/studies/grid.py:Study.runs: '
     'StudyError: empty grid: study … has no grids':
         "the study scripts always build one grid (or take a suite's)",
-    'pso_mujoco/studies/runner.py:Study.runs: '
+    'pso_mujoco/studies/grid.py:Study.runs: '
     'StudyError: empty grid: study … has no runs':
         'a checked grid with scenarios, controllers, tuners and seeds has runs',
-    'pso_mujoco/studies/runner.py:_check_grid: '
+    'pso_mujoco/studies/grid.py:_check_grid: '
     'StudyError: …: seeds must be ints >= 0, got …':
         "study.py's seeds are range(--first-seed, ...), both checked >= 0 by argparse",
-    'pso_mujoco/studies/runner.py:_check_grid: '
+    'pso_mujoco/studies/grid.py:_check_grid: '
     'StudyError: …: a plant file is for the MuJoCo plant,':
         'study.py gives a plant file only with the mujoco plant',
-    'pso_mujoco/studies/runner.py:_check_grid: '
+    'pso_mujoco/studies/grid.py:_check_grid: '
     'StudyError: …: scenario … cannot change the sponge':
         'no scenario of the suite changes the sponge',
-    'pso_mujoco/studies/runner.py:_init_ray: '
+    'pso_mujoco/studies/engine.py:_init_ray: '
     'StudyError: cannot start Ray…: …':
         "Ray failing to start once its address answered: the machine's Ray, not the arguments "
         '(issue 19 part 3 tests Ray)',
-    'pso_mujoco/studies/runner.py:_check_address: '
+    'pso_mujoco/studies/engine.py:_check_address: '
     'StudyError: cannot reach the Ray cluster at …: what':
         'needs a listener on the address that is not Ray: '
         'tests/test_signals.py::test_an_unreachable_ray_cluster_is_one_line_and_exit_2 '
@@ -461,12 +461,12 @@ def _prepared(case: Bad, monkeypatch: pytest.MonkeyPatch, tmp: Path):
     import pso_mujoco.evaluate.recording
     import pso_mujoco.job
     import pso_mujoco.model.identify
-    import pso_mujoco.studies.runner
+    import pso_mujoco.studies.engine
 
     files = _files(tmp)
     module = _script(case.script)
     for target, name in ((pso_mujoco.job, "run_job"), (pso_mujoco.job, "run_compare"),
-                         (pso_mujoco.studies.runner, "sweep"),
+                         (pso_mujoco.studies.engine, "sweep"),
                          (pso_mujoco.evaluate.recording, "Plant"),  # after the servo's check
                          (pso_mujoco.model.identify, "fit")):
         monkeypatch.setattr(target, name, _tripwire)
@@ -537,7 +537,9 @@ def test_the_table_has_a_row_for_every_command_line():
 # --- the sites -----------------------------------------------------------------------------
 SITE_FILES = (ROOT / "pso_mujoco" / "cli.py", ROOT / "pso_mujoco" / "cliargs.py",
               ROOT / "pso_mujoco" / "rigcli.py", ROOT / "pso_mujoco" / "commands.py",
-              *sorted(SCRIPTS.glob("*.py")), ROOT / "pso_mujoco" / "studies" / "runner.py",
+              *sorted(SCRIPTS.glob("*.py")), ROOT / "pso_mujoco" / "studies" / "engine.py",
+              ROOT / "pso_mujoco" / "studies" / "grid.py",
+              ROOT / "pso_mujoco" / "studies" / "run.py",
               ROOT / "pso_mujoco" / "studies" / "realism.py",
               ROOT / "pso_mujoco" / "studies" / "reproduction_study.py")
 REJECTIONS = {"UsageError", "ArgumentTypeError", "StudyError"}
@@ -645,7 +647,7 @@ def test_the_sites_are_found():
                      "pso_mujoco/cliargs.py:ExitParser.error: SystemExit: 2",
                      "scripts/study.py:_main: print: …: error: …",
                      "scripts/reproduce_paper.py:_saved: error: argument --report-only",
-                     "pso_mujoco/studies/runner.py:check_backend: StudyError: "):
+                     "pso_mujoco/studies/engine.py:check_backend: StudyError: "):
         assert any(key.startswith(fragment) for key in keys), fragment
 
 

@@ -65,7 +65,8 @@ PURE = ["pso_mujoco.interrupt", "pso_mujoco.provenance", "pso_mujoco.control",
         "pso_mujoco.model.params", "pso_mujoco.model.paper_plant", "pso_mujoco.model.analytic",
         "pso_mujoco.evaluate.protocol", "pso_mujoco.evaluate.faults", "pso_mujoco.tune.tuners",
         "pso_mujoco.control.baselines", "pso_mujoco.studies.scenarios",
-        "pso_mujoco.studies.toy", "pso_mujoco.studies.runner",
+        "pso_mujoco.studies.toy", "pso_mujoco.studies.engine",
+        "pso_mujoco.studies.grid", "pso_mujoco.studies.run",
         "pso_mujoco.studies.tables", "pso_mujoco.studies.suites", "pso_mujoco.rig.protocol",
         "pso_mujoco.rig.server", "pso_mujoco.rig.host"]
 

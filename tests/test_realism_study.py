@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from pso_mujoco.studies import realism
+from pso_mujoco.studies.engine import Definition, Run, StudyError, run_study
 from pso_mujoco.studies.realism import VARIANTS, RealismStudy, Variant
-from pso_mujoco.studies.runner import Definition, Run, StudyError, run_study
 from pso_mujoco.studies.tables import fmt, summary
 
 ROOT = Path(__file__).resolve().parent.parent

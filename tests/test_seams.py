@@ -18,7 +18,9 @@ from pso_mujoco.model import plantfile
 from pso_mujoco.model.identify import Rig, fit
 from pso_mujoco.model.params import TABLE_I
 from pso_mujoco.model.plantfile import MOTOR_KEYS, format_key, load_plant, parse_plant
-from pso_mujoco.studies.runner import Grid, Study, StudyError, expand, simulate, validate
+from pso_mujoco.studies.engine import StudyError, validate
+from pso_mujoco.studies.grid import Grid, Study, expand
+from pso_mujoco.studies.run import simulate
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GEARMOTOR = os.path.join(ROOT, "examples", "gearmotor.toml")

@@ -1,4 +1,4 @@
-"""What a study run is keyed and seeded on (pso_mujoco/studies/runner.py's docstring).
+"""What a study run is keyed and seeded on (pso_mujoco/studies/grid.py's docstring).
 
 * **The key.** Every field of :class:`RunConfig`, of its :class:`Scenario` and of its
   controller's definition changes the run key: the fields are iterated from the dataclasses,
@@ -21,8 +21,8 @@ from pso_mujoco.control.controller import CONTROLLERS, ControllerPreset
 from pso_mujoco.control.types import ImpedanceParams
 from pso_mujoco.control.userlaw import Law, Param
 from pso_mujoco.model.params import object_params
-from pso_mujoco.studies import runner
-from pso_mujoco.studies.runner import RunConfig
+from pso_mujoco.studies import grid, run
+from pso_mujoco.studies.grid import RunConfig
 from pso_mujoco.studies.scenarios import SCENARIOS, Scenario
 from pso_mujoco.tune.tuners import TUNERS
 
@@ -77,7 +77,7 @@ CONTROLLER_CHANGES = {
     "identity": {"class": "examples/p_law.py:PLaw", "repr": "PLaw()", "source_sha256": "0"},
 }
 #: Not part of what a run is: the words that describe a controller (its definition is the
-#: law, envelope, tuned and given parameters: runner.py's docstring, ControllerPreset.as_dict),
+#: law, envelope, tuned and given parameters: grid.py's docstring, ControllerPreset.as_dict),
 #: and ``for_motor``, the code that makes the time-optimal law for the run's motor: the
 #: motor is keyed, as the run's plant file's text.
 CONTROLLER_NOT_KEYED = {"description", "for_motor"}
@@ -127,7 +127,7 @@ def test_every_scenario_field_changes_the_key(name):
 @pytest.mark.parametrize("name", sorted(CONTROLLER_CHANGES))
 def test_every_controller_definition_field_changes_the_key(name, monkeypatch):
     base = dataclasses.replace(_base(plant_file=False), controller="fixed",
-                               tuner=runner.NO_TUNER)
+                               tuner=grid.NO_TUNER)
     before = base.key
     controller = CONTROLLERS[base.controller]
     value = CONTROLLER_CHANGES[name]
@@ -167,7 +167,7 @@ def test_a_users_law_is_keyed_by_its_class_repr_and_source():
 
 def test_a_controllers_description_is_not_its_definition(monkeypatch):
     base = dataclasses.replace(_base(plant_file=False), controller="fixed",
-                               tuner=runner.NO_TUNER)
+                               tuner=grid.NO_TUNER)
     before = base.key
     controller = CONTROLLERS[base.controller]
     monkeypatch.setitem(CONTROLLERS, base.controller,
@@ -177,7 +177,7 @@ def test_a_controllers_description_is_not_its_definition(monkeypatch):
 
 # --- the seed streams ---------------------------------------------------------------------
 def _draws(config: RunConfig, n: int = 4) -> list[tuple[float, ...]]:
-    return [tuple(rng.random(n)) for rng in runner._streams(config)]
+    return [tuple(rng.random(n)) for rng in run._streams(config)]
 
 
 def test_a_runs_streams_differ_from_one_another_and_repeat():

@@ -19,22 +19,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pso_mujoco.studies import runner as study_runner
-from pso_mujoco.studies.reproduction_study import ReproductionStudy, Settings, results_of
-from pso_mujoco.studies.runner import (
+from pso_mujoco.studies import run as study_run
+from pso_mujoco.studies.engine import (
     Definition,
-    Grid,
     Run,
-    RunConfig,
-    Study,
     StudyError,
     canonical_json,
-    execute,
-    expand,
     run_study,
-    simulate,
     validate,
 )
+from pso_mujoco.studies.grid import Grid, RunConfig, Study, expand
+from pso_mujoco.studies.reproduction_study import ReproductionStudy, Settings, results_of
+from pso_mujoco.studies.run import execute, simulate
 from pso_mujoco.studies.scenarios import SCENARIOS, scenario
 from pso_mujoco.studies.suites import SUITES
 from pso_mujoco.studies.tables import CONFIG_COLUMNS, METRICS
@@ -217,11 +213,11 @@ def test_paired_runs_share_the_plant_noise_and_nothing_global():
     a = RunConfig(scenario=scenario("nominal-sensors"), tuner="pso", controller="hybrid",
                   seed=3, iterations=2, particles=4)
     b = RunConfig(**{**a.__dict__, "tuner": "cma", "controller": "pi"})
-    noise_a, _, tuner_a = study_runner._streams(a)
-    noise_b, _, tuner_b = study_runner._streams(b)
+    noise_a, _, tuner_a = study_run._streams(a)
+    noise_b, _, tuner_b = study_run._streams(b)
     assert noise_a.random() == noise_b.random()  # same seed, same scenario: same noise
     c = RunConfig(**{**a.__dict__, "seed": 4})
-    assert study_runner._streams(c)[0].random() != study_runner._streams(a)[0].random()
+    assert study_run._streams(c)[0].random() != study_run._streams(a)[0].random()
     state = np.random.get_state()[1].copy()  # noqa: NPY002 - checking the global is untouched
     simulate(RunConfig(**{**a.__dict__, "plant": "toy", "tuner": "cma",
                           "scenario": scenario("nominal")}))

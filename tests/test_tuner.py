@@ -292,7 +292,7 @@ def test_a_budget_given_as_a_pso_config_keeps_the_log10_search():
     # budget with TunerConfig(pso=PSOConfig(...)) switched the hybrid to a linear search
     # (0.21 against 0.063 N²·s). One default now, PSOConfig's, which every layer reads.
     from pso_mujoco.job import JobConfig
-    from pso_mujoco.studies.runner import Grid, RunConfig
+    from pso_mujoco.studies.grid import Grid, RunConfig
     from pso_mujoco.studies.toy import ToyRig
 
     budget = TunerConfig(pso=PSOConfig(particles=24, iterations=12))

@@ -2,14 +2,14 @@
 
 Every *variant* is a plant file (:mod:`pso_mujoco.model.plantfile`; the ones of
 ``docs/realism.md`` are in ``examples/realism/``) or the paper's plant, gripping one or
-more objects. Each run is the study runner's own (:class:`~pso_mujoco.studies.runner.RunConfig`
-with the plant file's text, run by :func:`~pso_mujoco.studies.runner.execute`): the hybrid
+more objects. Each run is the study runner's own (:class:`~pso_mujoco.studies.grid.RunConfig`
+with the plant file's text, run by :func:`~pso_mujoco.studies.run.execute`): the hybrid
 controller tuned online by PSO on that plant and object, then one recorded cycle with the
 best: the tuned ISE, the settle time, the learning's peak force and trips, and the
 winding's temperature where the plant heats. Each key hashes the plant file's text, so an
 edited file is new runs.
 
-:class:`RealismStudy` is a :class:`~pso_mujoco.studies.runner.Definition`: local or Ray,
+:class:`RealismStudy` is a :class:`~pso_mujoco.studies.engine.Definition`: local or Ray,
 resumable, like every study; its page is ``docs/realism.md``
 (``python scripts/realism.py``), each variant against the paper's plant on the same
 object and seeds (paired).
@@ -26,7 +26,9 @@ from pathlib import Path
 
 from pso_mujoco.model.params import DEFAULT_DRIVE, INSULATION_CLASS_F, TABLE_I
 from pso_mujoco.provenance import versions_line
-from pso_mujoco.studies.runner import RunConfig, StudyError, execute, load_sessions
+from pso_mujoco.studies.engine import StudyError, load_sessions
+from pso_mujoco.studies.grid import RunConfig
+from pso_mujoco.studies.run import execute
 from pso_mujoco.studies.scenarios import SCENARIOS
 from pso_mujoco.studies.tables import fmt, num, summary
 

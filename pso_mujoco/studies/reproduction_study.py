@@ -1,6 +1,6 @@
-"""The paper's reproduction as one study on the runner (:mod:`pso_mujoco.studies.runner`).
+"""The paper's reproduction as one study on the engine (:mod:`pso_mujoco.studies.engine`).
 
-:class:`ReproductionStudy` is a :class:`~pso_mujoco.studies.runner.Definition`: its runs
+:class:`ReproductionStudy` is a :class:`~pso_mujoco.studies.engine.Definition`: its runs
 are the reproduction's tasks (:class:`Task`: a plant, a variant, a seed) at the budget
 of :class:`Settings`, each keyed by its configuration; each runs
 :func:`pso_mujoco.studies.reproduction.run_task`; its output is ``reproduction.md`` and
@@ -23,14 +23,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from pso_mujoco.studies.reproduction import Settings, Task, run_task, tasks_for, write_report
-from pso_mujoco.studies.runner import (
+from pso_mujoco.studies.engine import (
     RECORD_FIELDS,
     StudyError,
     canonical_json,
     load_sessions,
     run_key,
 )
+from pso_mujoco.studies.reproduction import Settings, Task, run_task, tasks_for, write_report
 
 __all__ = ["SCHEMA", "ReproductionRun", "ReproductionStudy", "Settings",
            "Task", "execute", "results_of", "tasks_for"]
@@ -40,7 +40,7 @@ SCHEMA = 1  # the reproduction run's layout: part of every key
 
 @dataclass(frozen=True)
 class ReproductionRun:
-    """One task at one budget: a :class:`~pso_mujoco.studies.runner.Run`."""
+    """One task at one budget: a :class:`~pso_mujoco.studies.engine.Run`."""
 
     task: Task
     iterations: int

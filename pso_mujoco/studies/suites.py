@@ -30,8 +30,9 @@ import numpy as np
 from pso_mujoco.atomic import atomic_output
 from pso_mujoco.control.types import IMPEDANCE_SPACE, NOMINAL_OPTIMUM
 from pso_mujoco.provenance import versions_line
+from pso_mujoco.studies.engine import Definition, load_sessions
+from pso_mujoco.studies.grid import Grid, Study
 from pso_mujoco.studies.reproduction_study import ReproductionStudy, Settings
-from pso_mujoco.studies.runner import Definition, Grid, Study, load_sessions
 from pso_mujoco.studies.tables import (
     best_so_far,
     fmt,

@@ -1,7 +1,7 @@
 """A study's outputs: the tidy table, the markdown report and the figures.
 
 * ``results.csv``: one row per run, in grid order: every configuration field
-  (:meth:`~pso_mujoco.studies.runner.RunConfig.columns`), ``status`` and ``error``, every
+  (:meth:`~pso_mujoco.studies.grid.RunConfig.columns`), ``status`` and ``error``, every
   metric (:data:`METRICS`) and ``wall_s``. Floats are written exactly (Python's repr), so
   the same runs give the same bytes on every backend but for ``wall_s``.
 * ``report.md``: per scenario, controller and tuner, the median and interquartile range
@@ -236,7 +236,7 @@ def markdown(result, table: list[dict], *, command: str, figures: dict[str, str]
               f"{result.failed} failed); this session's wall time {result.wall:.0f} s"]
     if command:
         lines.append(f"- Command: `{command}`")
-    from pso_mujoco.studies.runner import load_sessions  # the runner writes this page
+    from pso_mujoco.studies.engine import load_sessions  # the runner writes this page
 
     lines.append(f"- Versions: {versions_line(load_sessions(result.out))}")
     for index, grid in enumerate(study.grids):
