@@ -69,6 +69,7 @@ from pso_mujoco.model.params import (  # noqa: F401 (LOAD_CELL_RATING_N: grip.py
     MOTOR_CODES,
     OBJECTS,
 )
+from pso_mujoco.tune.tuners import TUNERS
 
 OBJECT_NAMES = tuple(OBJECTS)
 CONTROLLER_NAMES = tuple(CONTROLLERS)
@@ -182,6 +183,9 @@ def build_parser(prog: str = "grip.py") -> Parser:
     p.add_argument("--threads", type=positive_int, default=1,
                    help="batch mode: threads of the batch; 2 help only when the second core "
                         "is idle (default 1)")
+    p.add_argument("--tuner", default="pso", metavar="NAME",
+                   help=f"the tuner, on the same budget: {', '.join(TUNERS)} (default: pso, "
+                        "the paper's swarm); JobConfig checks it")
     p.add_argument("--linear-search", action="store_true",
                    help="PSO in linear (m, b, k) like the paper, instead of log10")
     p.add_argument("--realistic-sensors", action="store_true",
@@ -404,7 +408,7 @@ def _job_config(args: argparse.Namespace):
             particles=args.particles, seed=args.seed, controller=args.controller,
             change_to=args.change_to, change_at=args.change_at, motor=args.motor,
             motor_code=args.motor_code, control_code=args.control_code,
-            log_space=not args.linear_search,
+            log_space=not args.linear_search, tuner=args.tuner,
             sensors=SensorModel.realistic() if args.realistic_sensors else SensorModel(),
             faults=tuple(args.fault), mode=args.mode, threads=args.threads,
             plant=args.plant_spec,
@@ -429,6 +433,9 @@ def _flag_error(message: str) -> str:
     fields = {f.name for f in dataclasses.fields(JobConfig) if f.init}
     match = re.match(r"([A-Za-z_]+(?: and [a-z_]+)?)(:\s*)?", message)
     field = match.group(1) if match else ""
+    unknown = re.match(r"unknown ([a-z_]+) '", message)  # _unknown_name_message's lines
+    if unknown and unknown.group(1) in fields:
+        return f"argument --{unknown.group(1).replace('_', '-')}: {message}"
     if field == "plant":  # "plant file FILE: ..."
         return f"argument --plant: {message}"
     flag = _FLAGS.get(field) or ("--" + field.replace("_", "-") if field in fields

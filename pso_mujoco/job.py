@@ -54,7 +54,7 @@ from pso_mujoco.model.scene import _looks_like_path, resolve_object
 from pso_mujoco.provenance import versions
 from pso_mujoco.tune.pso import PSOConfig
 from pso_mujoco.tune.tuner import Change, IterationReport, OnlineTuner, TunerConfig
-from pso_mujoco.tune.tuners import TUNERS
+from pso_mujoco.tune.tuners import MIN_POPULATION, TUNERS
 
 __all__ = ["CompareResult", "FinalGrip", "GripResult", "JobConfig", "JobResult", "grip",
            "run_compare", "run_job", "run_rig_job",
@@ -135,6 +135,10 @@ class JobConfig:
         object.__setattr__(self, "resolved_controller", preset)
         if self.tuner not in TUNERS:
             raise ValueError(_unknown_name_message("tuner", self.tuner, TUNERS))
+        need = MIN_POPULATION.get(self.tuner, 1)
+        if preset.tuned and isinstance(self.particles, int) and self.particles < need:
+            raise ValueError(f"particles: the {self.tuner} tuner needs particles >= {need}, "
+                             f"got {self.particles}")
         if self.motor_code not in MOTOR_CODES:
             raise ValueError(_unknown_name_message("motor_code", self.motor_code, MOTOR_CODES))
         if self.control_code not in CONTROL_CODES:
@@ -603,6 +607,9 @@ def summary(result: JobResult, *, video: str | None, figure: str | None,
         "seed": config.seed,
         "particles": config.particles if result.reports else 0,
         "iterations": len(result.reports),  # 0: a fixed controller runs no tuning
+        # the tuner the job ran (TUNERS' name) and its search space; null: no tuning
+        "tuner": ({"name": config.tuner, "log_space": config.log_space} if result.reports
+                  else None),
         "change": (None if config.change_to is None else
                    {"to": config.change_to, "at_iteration": config.change_at,
                     "stiffness_N_per_m": _finite_or_none(config.resolved_change.stiffness),

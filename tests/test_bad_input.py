@@ -95,6 +95,10 @@ TABLE = [
     Bad("grip", (*G, "--motor-code", "cc"), "--motor-code", "unknown motor code 'cc'"),
     Bad("grip", (*G, "--control-code", "pyton"), "--control-code", "did you mean 'python'?"),
     Bad("grip", (*G, "--mode", "bach"), "--mode", "did you mean 'batch'?"),
+    Bad("grip", (*G, "--tuner", "psoo"), "--tuner", "unknown tuner 'psoo': expected one of "
+        "pso, cma, de, tpe, random; did you mean 'pso'?"),
+    Bad("grip", (*G, "--tuner", "de", "--particles", "3"), "--particles",
+        "the de tuner needs particles >= 4, got 3"),
     Bad("grip", (*G, "--impedance", "1", "2"), "--impedance", "expected 3 arguments"),
     Bad("grip", (*G, "--controller", "fixed", "--impedance", "a", "1", "1"), "--impedance",
         "invalid float value: 'a'"),

@@ -23,7 +23,7 @@ SUMMARY_FIELDS = {
     "object", "stiffness_N_per_m", "force_command_N", "controller", "motor", "seed",
     "particles", "iterations", "best", "best_iteration", "best_ise_per_iteration", "final",
     "learning", "sim_time_s", "wall_time_s", "realtime_factor", "video", "figure", "trace",
-    "change", "faults", "recoveries", "true_peak_force_N", "versions",
+    "change", "faults", "recoveries", "true_peak_force_N", "versions", "tuner",
 }
 FINAL_FIELDS = {"object", "stiffness_N_per_m", "ise", "settle_time_s", "overshoot_N",
                 "steady_state_error_N", "peak_force_N"}
@@ -46,6 +46,7 @@ def _check_summary(data: dict, *, object: str, iterations: int) -> None:
     assert FINAL_FIELDS <= set(data["final"])
     assert {"peak_force_N", "bangbang_fraction", "force_limit_trips"} <= set(data["learning"])
     assert data["object"] == object
+    assert data["tuner"] == {"name": "pso", "log_space": True}  # the default: PSO in log10
     assert data["versions"] == {"python": platform.python_version(), "numpy": np.__version__,
                                 "mujoco": mujoco.__version__}
     assert len(data["best_ise_per_iteration"]) == iterations
@@ -127,11 +128,13 @@ def test_grip_baseline_controllers(controller, tmp_path):
         assert data["best"] == {"m": 0.01, "b": 15.4, "k": 5.4}
         assert data["iterations"] == 0 and data["best_ise_per_iteration"] == []
         assert data["best_iteration"] is None and data["learning"]["peak_force_N"] is None
+        assert data["tuner"] is None  # no tuning ran
         assert not [line for line in log.splitlines() if line.startswith("iteration")]
         assert data["sim_time_s"] < 5.0, "one grip cycle, not 2 x 2"
     else:
         assert data["iterations"] == 2
         assert len([line for line in log.splitlines() if line.startswith("iteration")]) == 2
+        assert data["tuner"] == {"name": "pso", "log_space": True}
 
 
 def _read_video(path: str):
@@ -316,3 +319,19 @@ def test_script_parses_without_importing_mujoco():
                                    "('online', 'batch') "
                                    "('callback', 'native')")
     assert math.isclose(grip.LOAD_CELL_RATING_N, 147.09975)
+
+
+def test_the_tuner_flag_and_pm_grip_share_one_validation(tmp_path):
+    """--tuner and pso_mujoco.grip(tuner=) are one path: JobConfig checks the name (the one
+    registry, tune.tuners.TUNERS) and the tuner's population; the summary names the tuner."""
+    code = grip.main(["--object", "soft", "--tuner", "random", "--iterations", "1",
+                      "--particles", "2", "--no-video", "--out", str(tmp_path)])
+    assert code == 0
+    data = json.loads((tmp_path / "soft.json").read_text())
+    assert data["tuner"] == {"name": "random", "log_space": True}
+    import pso_mujoco as pm
+
+    with pytest.raises(ValueError, match=r"^unknown tuner 'psoo': .*did you mean 'pso'\?$"):
+        pm.grip(tuner="psoo")
+    with pytest.raises(ValueError, match=r"^particles: the de tuner needs particles >= 4"):
+        pm.grip(tuner="de", particles=3)

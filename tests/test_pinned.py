@@ -66,8 +66,10 @@ def pinned(options: dict) -> dict:
         options["faults"] = tuple(Fault.parse(spec) for spec in options["faults"])
     result = run_job(JobConfig(final_hold=0.5, **options))
     data = summary(result, video=None, figure="")
-    for key in ("wall_time_s", "realtime_factor", "video", "figure", "versions"):
-        data.pop(key)
+    # "tuner" is a label the config fixes (tests/test_grip.py checks it), added after the
+    # pins were first taken: every number of the summary stays pinned.
+    for key in ("wall_time_s", "realtime_factor", "video", "figure", "versions", "tuner"):
+        data.pop(key, None)
     data["final"].pop("settle_time_s")
     data["reports"] = [[r.best_cost, r.bangbang_fraction, r.peak_force, r.trips, r.failures,
                         r.forgot, r.reevaluated_cost, [float(c) for c in r.costs]]

@@ -46,7 +46,7 @@ from pso_mujoco.studies.scenarios import (
     split_plant_scenario,
 )
 from pso_mujoco.tune.pso import PSOConfig
-from pso_mujoco.tune.tuners import TUNERS
+from pso_mujoco.tune.tuners import MIN_POPULATION, TUNERS
 
 __all__ = [
     "GRID_PLANTS",
@@ -62,7 +62,6 @@ GRID_PLANTS = ("mujoco", "toy")
 
 
 NO_TUNER = "none"  # the tuner of a controller that is not tuned
-_MIN_POPULATION = {"de": 4, "cma": 2}  # what make_tuner's tuners need (pso_mujoco.tune.tuners)
 
 
 # --- definitions ---------------------------------------------------------------------------
@@ -239,7 +238,7 @@ def _check_grid(grid: Grid, index: int) -> None:
         _plant_spec(grid.plant_file, _plant_text(grid.plant_file))  # one line if it is bad
     if grid.mode not in MODES:
         raise StudyError(_unknown_name_message("mode", grid.mode, MODES))
-    for tuner, minimum in _MIN_POPULATION.items():
+    for tuner, minimum in MIN_POPULATION.items():
         if tuner in grid.tuners and grid.particles < minimum:
             raise StudyError(f"{where}: the {tuner} tuner needs particles >= {minimum}, got "
                              f"{grid.particles}")

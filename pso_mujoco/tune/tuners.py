@@ -94,6 +94,7 @@ from pso_mujoco.tune.pso import (
 
 __all__ = [
     "CMAES",
+    "MIN_POPULATION",
     "TUNERS",
     "DifferentialEvolution",
     "RandomSearch",
@@ -104,8 +105,11 @@ __all__ = [
     "make_tuner",
 ]
 
-#: The tuners :func:`make_tuner` builds, by name.
+#: The tuners :func:`make_tuner` builds, by name (the one registry: the job's --tuner,
+#: pso_mujoco.grip's tuner=, a study grid's tuners).
 TUNERS = ("pso", "cma", "de", "tpe", "random")
+#: The smallest population (particles) a tuner runs with, where it needs more than one.
+MIN_POPULATION = {"de": 4, "cma": 2}
 
 
 @runtime_checkable
