@@ -33,10 +33,10 @@ from pso_mujoco.control.cycle import GripCycle, Phase
 from pso_mujoco.control.sensors import SensorModel
 from pso_mujoco.control.types import NOMINAL_OPTIMUM, CycleResult, ImpedanceParams, Params, Trace
 from pso_mujoco.control.userlaw import batch_refusal, has_vector_form, resolve_controller
+from pso_mujoco.evaluate.factory import open_evaluator
 from pso_mujoco.evaluate.faults import Fault, FaultInjector, check_faults, objects_seen
 from pso_mujoco.evaluate.metrics import best_iteration, settle_time, speed_limited_floor
 from pso_mujoco.evaluate.native_control import CONTROL_CODES
-from pso_mujoco.evaluate.online import InStepEvaluator
 from pso_mujoco.evaluate.protocol import MODES, Evaluator
 from pso_mujoco.model.params import (
     IDEAL_SCREW,
@@ -322,12 +322,10 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
     reports, best, recoveries, batch_time, codes = [], _fallback(config), [], 0.0, []
     if preset.tuned and config.mode == "batch":
         # Learning on independent copies, stepped together; the final grip on a Plant.
-        from pso_mujoco.evaluate.batch import BatchEvaluator
-
-        with BatchEvaluator(object=config.resolved_object, threads=config.threads,
-                            controller=controller, law=preset.law, cycle=cycle,
-                            sensors=config.resolved_sensors, rng=rng,
-                            plant=spec, control_code=config.control_code) as evaluator:
+        with open_evaluator(mode="batch", object=config.resolved_object, spec=spec,
+                            threads=config.threads, controller=controller, law=preset.law,
+                            cycle=cycle, sensors=config.resolved_sensors, rng=rng,
+                            control_code=config.control_code) as evaluator:
             codes.append(_log_control(evaluator, log))
             reports, best = _learn(config, evaluator, rng, on_cycle, progress, log)
             batch_time = evaluator.time
@@ -340,9 +338,9 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
             log(f"motor callback in {'C' if plant.motor_code == 'c' else 'Python'}"
                 + (f" ({plant.motor_code_reason})" if plant.motor_code_reason else ""))
         if preset.tuned and config.mode == "online":
-            with InStepEvaluator(plant=plant, rng=rng, controller=controller, law=preset.law,
-                                 cycle=cycle, sensors=config.resolved_sensors,
-                                 faults=injector, control_code=config.control_code) as evaluator:
+            with open_evaluator(plant=plant, rng=rng, controller=controller, law=preset.law,
+                                cycle=cycle, sensors=config.resolved_sensors,
+                                faults=injector, control_code=config.control_code) as evaluator:
                 codes.append(_log_control(evaluator, log))
                 reports, best = _learn(config, evaluator, rng, on_cycle, progress, log)
                 recoveries += evaluator.recoveries
@@ -564,11 +562,11 @@ FINAL_GRIP_LOOK = 5e-4
 def _final_grip(plant, params, config, controller, rng, fps,
                 injector) -> tuple[FinalGrip, list]:
     cycle = GripCycle(force_command=config.force, hold_time=config.final_hold)
-    with InStepEvaluator(plant=plant, rng=rng, controller=controller,
-                         law=config.resolved_controller.law, cycle=cycle,
-                         sensors=config.resolved_sensors,
-                         check_every=max(plant.timestep, FINAL_GRIP_LOOK),
-                         faults=injector, control_code=config.control_code) as evaluator:
+    with open_evaluator(plant=plant, rng=rng, controller=controller,
+                        law=config.resolved_controller.law, cycle=cycle,
+                        sensors=config.resolved_sensors,
+                        check_every=max(plant.timestep, FINAL_GRIP_LOOK),
+                        faults=injector, control_code=config.control_code) as evaluator:
         trace = evaluator.record(Trace.capacity_for(cycle, controller.control_period))
         frames_t, frames_q = [], []
         next_frame = [plant.time]

@@ -57,7 +57,7 @@ LAYERS = {"atomic": 0, "interrupt": 0, "provenance": 0, "model": 0, "models": 0,
 PURE = ["pso_mujoco.interrupt", "pso_mujoco.provenance", "pso_mujoco.control",
         "pso_mujoco.control.protocol", "pso_mujoco.control.impedance",
         "pso_mujoco.control.controller", "pso_mujoco.control.servo",
-        "pso_mujoco.evaluate.metrics",
+        "pso_mujoco.evaluate.metrics", "pso_mujoco.evaluate.factory",
         "pso_mujoco.control.cycle",
         "pso_mujoco.control.sensors", "pso_mujoco.firmware", "pso_mujoco.firmware.cross",
         "pso_mujoco.control.types", "pso_mujoco.control.userlaw", "pso_mujoco.tune.pso",
@@ -313,3 +313,26 @@ def test_controller_gear_comes_from_the_compiled_model():
     # The jaw opened to the cycle's open position, measured by MuJoCo, not by the encoder.
     assert opened[0] == pytest.approx(evaluator.cycle.open_position, abs=3e-4)
 
+
+
+def test_every_evaluator_is_built_in_one_place():
+    """evaluate.factory.open_evaluator builds the job's, the runner's and the reproduction's
+    evaluators (their modules build none themselves), by the one registry of plant names."""
+    from pso_mujoco.evaluate.factory import open_evaluator
+    from pso_mujoco.evaluate.paper import PaperEvaluator
+
+    for module in ("job.py", os.path.join("studies", "run.py"),
+                   os.path.join("studies", "reproduction.py")):
+        source = open(os.path.join(PACKAGE, module)).read()
+        for built in ("InStepEvaluator(", "BatchEvaluator(", "PaperEvaluator("):
+            assert built not in source, f"{module} builds {built[:-1]} itself"
+    with open_evaluator(object=object_params("nominal")) as online:
+        assert isinstance(online, InStepEvaluator) and online.plant.model.nuserdata > 0
+    with open_evaluator(kind="paper", object=object_params("nominal")) as paper:
+        assert isinstance(paper, PaperEvaluator)
+    with pytest.raises(ValueError, match="did you mean 'paper'"):
+        open_evaluator(kind="papr").__enter__()
+    with pytest.raises(ValueError, match="paper's plant runs online"):
+        open_evaluator(kind="paper", mode="batch", object=object_params("nominal")).__enter__()
+    with pytest.raises(ValueError, match="pso_mujoco.studies.toy"):
+        open_evaluator(kind="toy").__enter__()

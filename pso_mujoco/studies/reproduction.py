@@ -30,10 +30,10 @@ import numpy as np
 
 from pso_mujoco.control import ControllerConfig, Impedance
 from pso_mujoco.control.cycle import GripCycle
+from pso_mujoco.evaluate.factory import open_evaluator
 from pso_mujoco.evaluate.metrics import FOUND_TOLERANCE, SETTLE_TOLERANCE
 from pso_mujoco.evaluate.paper import (
     DEFAULT_FORM,
-    PaperEvaluator,
     paper_controller_config,
     reversal_peak_force,
 )
@@ -41,7 +41,6 @@ from pso_mujoco.evaluate.protocol import Evaluator
 from pso_mujoco.model.paper_plant import (
     OPEN_GAP,
     PAPER_SUPPLY_VOLTAGE,
-    PaperPlant,
     PaperPlantConfig,
     denominator,
     paper_equivalent_motor,
@@ -127,20 +126,15 @@ def evaluator(*, plant: str, rng: np.random.Generator, bang_bang: bool = True,
     if plant == "paper":
         config = paper_controller_config(bang_bang=bang_bang,
                                          supply_voltage=supply_voltage or PAPER_SUPPLY_VOLTAGE)
-        with PaperEvaluator(plant=PaperPlant.make(stiffness=object_params("nominal").stiffness),
-                            rng=rng, controller=config,
-                            law=Impedance(form=form or DEFAULT_FORM)) as paper:
+        with open_evaluator(kind="paper", object=object_params("nominal"), rng=rng,
+                            controller=config, law=Impedance(form=form or DEFAULT_FORM)) as paper:
             yield paper
         return
     config = ControllerConfig(bang_bang=bang_bang,
                               supply_voltage=supply_voltage or DEFAULT_DRIVE.supply_voltage)
     law = Impedance(form=form) if form else Impedance()
-    from pso_mujoco.evaluate.online import InStepEvaluator  # mujoco: only when a run runs
-    from pso_mujoco.model.plant import Plant
-
-    with Plant.make(object="nominal") as mujoco_plant, \
-            InStepEvaluator(plant=mujoco_plant, rng=rng, controller=config, law=law) as online:
-        yield online
+    with open_evaluator(object="nominal", rng=rng, controller=config, law=law) as online:
+        yield online  # mujoco: imported only when a run runs
 
 
 # --- the tasks ------------------------------------------------------------------------------

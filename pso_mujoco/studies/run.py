@@ -25,6 +25,7 @@ import numpy as np
 
 from pso_mujoco.control.controller import ControllerConfig
 from pso_mujoco.control.types import IMPEDANCE_SPACE, NOMINAL_OPTIMUM, CycleResult
+from pso_mujoco.evaluate.factory import open_evaluator
 from pso_mujoco.evaluate.metrics import best_iteration
 from pso_mujoco.studies.engine import StudyError
 
@@ -84,23 +85,19 @@ def _evaluator(config: RunConfig, noise: np.random.Generator, faults: np.random.
     cycle = GripCycle(force_command=spec.rig.force_command)  # the [rig]'s (10 N: the paper's)
     law = c.law_for(spec.motor)  # the time-optimal reference's feed-forward: the plant's motor
     if config.mode == "batch":
-        from pso_mujoco.evaluate.batch import BatchEvaluator
-
         warm_up = c.given if c.given is not None else (
             NOMINAL_OPTIMUM if c.law.parameters == IMPEDANCE_SPACE else None)
-        with BatchEvaluator(object=s.first_object, controller=controller, law=law,
-                            sensors=sensors, rng=noise, warm_up=warm_up, cycle=cycle,
-                            plant=spec if config.plant_text else None) as evaluator:
+        with open_evaluator(mode="batch", object=s.first_object, controller=controller,
+                            law=law, sensors=sensors, rng=noise, warm_up=warm_up, cycle=cycle,
+                            spec=spec if config.plant_text else None) as evaluator:
             yield evaluator, floor, None, _no_winding  # batch: many plants, not one winding
         return
     from pso_mujoco.evaluate.faults import FaultInjector
-    from pso_mujoco.evaluate.online import InStepEvaluator
-    from pso_mujoco.model.plant import Plant
 
     injector = FaultInjector(faults=s.fault_list(), rng=faults) if s.faults else None
-    with Plant.make(object=s.first_object, **spec.scene_options()) as plant, \
-            InStepEvaluator(plant=plant, rng=noise, controller=controller, law=law,
-                            sensors=sensors, faults=injector, cycle=cycle) as evaluator:
+    with open_evaluator(object=s.first_object, spec=spec, rng=noise, controller=controller,
+                        law=law, sensors=sensors, faults=injector, cycle=cycle) as evaluator:
+        plant = evaluator.plant
         yield evaluator, floor, injector, (
             (lambda: plant.winding_temperature) if spec.thermal is not None else _no_winding)
 
