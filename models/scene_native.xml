@@ -3,7 +3,7 @@
   dcmotor) and the object 'nominal', linear spring pad, 1000 N/m (paper, nominal environment),
   written by pso_mujoco.model.scene.write_standalone_mjcf from models/scene.xml,
   models/gripper.xml, the object's file and pso_mujoco/model/params.py, with
-  MuJoCo 4.0.1. Regenerate it with
+  MuJoCo 4.2.0. Regenerate it with
       python -m pso_mujoco.model.scene
   Open it in MuJoCo's viewer (the README gives the mujoco.viewer command line):
       python -c "import mujoco.viewer as v; v.launch_from_path('models/scene_native.xml')"
@@ -12,7 +12,7 @@
 <mujoco model="gripper_scene">
   <compiler autolimits="true" angle="radian"/>
 
-  <option timestep="0.0005" gravity="0 0 -9.81"/>
+  <option timestep="0.0005" gravity="0 0 -9.81" integrator="discrete"/>
 
   <visual>
     <global azimuth="120" elevation="-25" offwidth="1280" offheight="720"/>

@@ -114,14 +114,18 @@ def test_the_cycle_is_guarded_as_online_unless_told_not_to(evaluator):
     assert BatchEvaluator(object="nominal", cycle=CYCLE, guard=False).cycle == CYCLE
 
 
-def test_a_mujoco_warning_stops_and_fails_that_simulation_only(evaluator):
-    # A 1e12 N/m object: the explicit spring blows up at contact, MuJoCo warns and resets.
+def test_a_mujoco_warning_stops_and_fails_that_simulation_only():
+    # A 1e12 N/m object under Euler (contact="soft"): the explicit spring blows up at
+    # contact, MuJoCo warns and resets. (The discrete integrator of the default interface
+    # holds it: the next test.)
+    evaluator = BatchEvaluator(object="nominal", threads=2, cycle=CYCLE, contact="soft")
     brick = dataclasses.replace(object_params("nominal"), name="brick", stiffness=1e12)
     objects = [brick, "nominal"]
     results = evaluator.run_cycles(PARTICLES[:2], objects=objects)
     for params, obj, result in zip(PARTICLES[:2], objects, results, strict=True):
         _assert_same(result, run_sequential(params, start=evaluator.start, object=obj,
-                                            cycle=evaluator.cycle))
+                                            cycle=evaluator.cycle, contact="soft",
+                                            controller=evaluator.controller_config))
     broken, healthy = results
     assert broken.failed == "MuJoCo warning" and broken.cost == math.inf
     assert 0 < broken.duration < healthy.duration  # stopped at the supervisor's next look
@@ -131,6 +135,19 @@ def test_a_mujoco_warning_stops_and_fails_that_simulation_only(evaluator):
     assert [r.failed for r in evaluator.run_cycles(PARTICLES[:2], objects=objects)] == [
         "MuJoCo warning", ""]
     assert all(result.failed == "" for result in evaluator.run_cycles(PARTICLES[:2]))
+
+
+def test_the_default_interface_holds_a_rigid_object_and_trips_as_in_sequence(evaluator):
+    """The same brick under the default contact (MuJoCo's discrete integrator, issue 23):
+    no warning; its first touch exceeds the controller's force limit, in batch and in
+    sequence alike (with the batch's controller: its limits come from the evaluator's
+    object)."""
+    brick = dataclasses.replace(object_params("nominal"), name="brick", stiffness=1e12)
+    (result,) = evaluator.run_cycles(PARTICLES[:1], objects=[brick])
+    assert result.failed == "force limit" and result.tripped
+    _assert_same(result, run_sequential(PARTICLES[0], start=evaluator.start, object=brick,
+                                        cycle=evaluator.cycle,
+                                        controller=evaluator.controller_config))
 
 
 def test_a_force_limit_trip_fails_the_cycle_as_in_sequence():

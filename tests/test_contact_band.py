@@ -1,15 +1,17 @@
 """Issue 23: the load cell's reading in the controller's band, against the README's F/V.
 
-The sine sweep (open loop, in contact) and a full-voltage reversal at 10 N, on today's
-contact (``contact="soft"``, the default: the test documents its defect) and on the
-opt-in ``contact="implicit"`` interface (the same contact under MuJoCo's discrete
-integrator, params.py "issue 23"). Bounds: amplitude 2 %, phase 3°, the switch 2 %.
+The sine sweep (open loop, in contact) and a full-voltage reversal at 10 N, on the contact
+of rounds 1-2 (``contact="soft"``: the test documents its defect) and on the
+``contact="implicit"`` interface, the default since issue 23 (the same contact under
+MuJoCo's discrete integrator, params.py "issue 23"). Bounds: amplitude 2 %, phase 3°,
+the switch 2 %.
 """
 
 from __future__ import annotations
 
 import functools
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -126,10 +128,24 @@ def test_implicit_interface_is_stable_at_the_end_stops_under_full_voltage(obj):
         assert stall == pytest.approx(2 * np.pi / 0.05 * 0.1 * 24.0 / 2.0, rel=0.01)
 
 
-def test_contact_option_is_off_by_default_and_checked():
-    from pso_mujoco.model.scene import SceneConfig
+def test_contact_option_resolves_by_one_rule_and_is_checked():
+    from pso_mujoco.model.params import SimParams
+    from pso_mujoco.model.scene import SceneConfig, load_model
 
-    assert SceneConfig.make().contact == "soft"
+    assert SceneConfig.make().contact == "implicit"  # the default since issue 23
+    assert load_model(SceneConfig.make()).opt.integrator == mujoco.mjtIntegrator.mjINT_DISCRETE
+    assert load_model(SceneConfig.make(contact="soft")).opt.integrator == \
+        mujoco.mjtIntegrator.mjINT_EULER
+    # where the discrete integrator cannot run the scene, the rule gives "soft"
+    assert SceneConfig.make(object="sponge").contact == "soft"
+    from pso_mujoco.model.params import ScrewParams as _Screw
+
+    assert SceneConfig.make(screw=_Screw(coulomb_friction=1.0)).contact == "soft"
+    fast = SimParams(timestep=5e-4, integrator="implicitfast")
+    assert SceneConfig.make(sim=fast).contact == "soft"
+    with pytest.raises(ValueError, match="contact='implicit' runs MuJoCo's discrete "
+                                         "integrator, so sim.integrator must be 'euler'"):
+        SceneConfig.make(sim=fast, contact="implicit")
     with pytest.raises(ValueError, match="unknown contact 'implict'.*did you mean 'implicit'"):
         SceneConfig.make(contact="implict")
     from pso_mujoco.model.params import ScrewParams

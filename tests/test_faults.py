@@ -373,7 +373,8 @@ def test_supervisor_catches_the_travel_end_without_guards():
 def test_diverging_state_scores_zero_is_recovered_and_the_next_cycle_is_normal(
         corruption, reason, action):
     with Plant.make(object="nominal") as plant, InStepEvaluator(plant=plant) as evaluator:
-        normal = evaluator.run_cycle(GOOD)
+        evaluator.run_cycle(GOOD)  # the first cycle starts from the open stop, not the open
+        normal = evaluator.run_cycle(GOOD)  # position: a normal cycle follows a cycle
         chunks = [0]
 
         def corrupt() -> None:

@@ -64,9 +64,11 @@ def _voltage_profile(t: float) -> float:
 
 
 def test_callback_matches_native_dcmotor_with_exact_current_update():
-    """Same physics, same integration: the two backends agree to 1e-6 relative."""
+    """Same physics, same integration (Euler: under the default contact's discrete
+    integrator the dcmotor's own derivatives enter the metric, tests/test_contact_band.py):
+    the two backends agree to 1e-6 relative."""
     runs = [run_open_loop(voltage=_voltage_profile, duration=1.0, object="hard", motor=backend,
-                          current_update="exact") for backend in BACKENDS]
+                          current_update="exact", contact="soft") for backend in BACKENDS]
     callback, native = runs
     for field in ("current", "jaw_position", "jaw_velocity", "contact_force"):
         a, b = getattr(callback, field), getattr(native, field)
@@ -90,7 +92,8 @@ def test_euler_current_update_differs_from_native_by_euler_error_only():
     for h in (5e-4, 2.5e-4):
         sim = SimParams(timestep=h, integrator="euler")
         runs = [run_open_loop(voltage=12.0, duration=0.1, object="nominal", motor=backend,
-                              sim=sim) for backend in BACKENDS]
+                              sim=sim, current_update="euler", contact="soft")
+                for backend in BACKENDS]
         diff = float(np.max(np.abs(runs[0].current - runs[1].current)))
         assert 0 < diff <= (h / tau) / (2 * math.e) * step_current, (h, diff / step_current)
         differences.append(diff)

@@ -204,7 +204,7 @@ def test_force_control_holds_the_gel_while_it_creeps():
     """A grip cycle's hold on the gel: the force stays at the command while the jaw keeps
     closing (a held position would have lost 40 % of it: the relaxation test), and the pad's
     squeeze is X(s)/F(s) of the force the load cell read, within 0.1 % of F/K∞ over the
-    hold (measured: 0.01 %)."""
+    hold (measured: 0.014 %; with read = t - step, the soft contact's timing, 0.10 %)."""
     cycle = GripCycle(hold_time=2.0)
     seen = []  # (s, pad squeeze m), every 10 ms
     with Plant.make(object="gel", motor="native") as plant, \
@@ -212,7 +212,6 @@ def test_force_control_holds_the_gel_while_it_creeps():
         trace = evaluator.record(20_000)
         result = evaluator.run_cycle(ImpedanceParams(m=0.01, b=15.4, k=5.4), observe=lambda:
                                      seen.append((plant.time, plant.object_compression)))
-        step = plant.timestep
     assert result.failed == "" and result.reached_band
     t, force, phase = (trace.column(c) for c in ("t", "force", "phase"))
     hold = np.flatnonzero(phase == int(Phase.HOLDING))
@@ -221,7 +220,9 @@ def test_force_control_holds_the_gel_while_it_creeps():
     observed, squeeze = np.array(seen).T
     during = (observed >= t[hold[0]]) & (observed <= t[hold[-1]])
     assert squeeze[during][-1] - squeeze[during][0] > 0.008, "the jaw closes on by 8 mm"
-    read = t - step  # the load cell reads the state one physics step before its tick
+    # the reading is the force at the end of the step just taken (tests/test_sensor_timing.py;
+    # under contact="soft" it ran about a step ahead: read = t - step fitted it)
+    read = t
     _, response, _ = signal.lsim(_pad_transfer_function(), force, read - read[0])
     expected = np.interp(observed[during], read, response)
     assert np.max(np.abs(squeeze[during] - expected)) <= 1e-3 * cycle.force_command / K_INF
@@ -332,8 +333,10 @@ grip = _grip_script()  # at import, as tests/test_grip.py: not under a test's ca
 
 @pytest.mark.parametrize("mode", ["online", "batch"])
 def test_grip_script_tunes_and_grips_the_gel(mode, tmp_path, capsys):
-    code = grip.main(["--object", "gel", "--mode", mode, "--iterations", "1", "--particles",
-                      "2", "--no-video", "--out", str(tmp_path)])
+    # 2 x 4: with 1 x 2 the best of three draws is luck (under the default contact seed
+    # 0's best, b 116 N·s/m and k 366 N/m, leaves 1.6 N; 2 x 4 finds 0.02 N)
+    code = grip.main(["--object", "gel", "--mode", mode, "--iterations", "2", "--particles",
+                      "4", "--no-video", "--out", str(tmp_path)])
     assert code == 0
     data = json.loads((tmp_path / "gel.json").read_text())
     assert data["object"] == "gel" and data["stiffness_N_per_m"] == K_INF  # long-term

@@ -281,7 +281,8 @@ def run_sequential(params: Params, *, start: StartState,
                    motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
                    sim: SimParams = DEFAULT_SIM,
                    trace: list[tuple[float, float, float]] | None = None,
-                   screw: ScrewParams = IDEAL_SCREW) -> CycleResult:
+                   screw: ScrewParams = IDEAL_SCREW,
+                   contact: str | None = None) -> CycleResult:
     """One grip cycle on its own plant: the reference :class:`BatchEvaluator` must equal.
 
     Plain and separate from the batch path on purpose: a freshly compiled
@@ -291,7 +292,8 @@ def run_sequential(params: Params, *, start: StartState,
     ``trace``, if given, receives every tick's (force N, angle rad, voltage V).
     """
     scene = SceneConfig.make(object=object, motor="native", motor_params=motor_params,
-                             drive=drive, sim=sim, userdata=start.userdata, screw=screw)
+                             drive=drive, sim=sim, userdata=start.userdata, screw=screw,
+                             contact=contact)
     model = load_model(scene)
     config = controller or _default_controller(motor_params, drive, (scene.object,))
     layout = _Layout(model, config)
@@ -416,7 +418,8 @@ class BatchEvaluator:
     servo gains follow the motor either way. ``screw``: the lead screw's friction and
     backlash (:class:`~pso_mujoco.model.params.ScrewParams`, or the plant's); its friction
     runs as C callbacks inside the batch's steps (pso_mujoco.model.native.screw), so batch
-    mode needs them built.
+    mode needs them built. ``contact``: the jaw-object interface
+    (:func:`~pso_mujoco.model.scene.resolve_contact`; None: its rule, or the plant's).
     """
 
     def __init__(self, *, object: str | ObjectParams = "nominal", threads: int = 1,
@@ -426,12 +429,15 @@ class BatchEvaluator:
                  guard: bool = True,
                  motor_params: MotorParams = TABLE_I, drive: DriveParams = DEFAULT_DRIVE,
                  sim: SimParams = DEFAULT_SIM, plant: PlantSpec | None = None,
-                 control_code: str = "auto", screw: ScrewParams = IDEAL_SCREW) -> None:
-        if plant is not None:  # a plant file's motor, drive, step and screw (PlantSpec)
-            if (motor_params, drive, sim, screw) != (TABLE_I, DEFAULT_DRIVE, DEFAULT_SIM,
-                                                     IDEAL_SCREW):
-                raise ValueError("give plant= or motor_params/drive/sim/screw, not both")
+                 control_code: str = "auto", screw: ScrewParams = IDEAL_SCREW,
+                 contact: str | None = None) -> None:
+        if plant is not None:  # a plant file's motor, drive, step, screw and contact
+            if (motor_params, drive, sim, screw, contact) != (TABLE_I, DEFAULT_DRIVE,
+                                                              DEFAULT_SIM, IDEAL_SCREW, None):
+                raise ValueError("give plant= or motor_params/drive/sim/screw/contact, "
+                                 "not both")
             motor_params, drive, sim, screw = plant.motor, plant.drive, plant.sim, plant.screw
+            contact = plant.contact
             if isinstance(object, str) and plant.object(object):  # the plant's own object
                 object = plant.object(object)
         realism = ({**plant.realism_options(), **plant.rig_options()}  # issues 14 and 21
@@ -450,7 +456,7 @@ class BatchEvaluator:
         self.scene = SceneConfig.make(  # userdata: room for the C controller's state
             object=object, motor="native", motor_params=motor_params, drive=drive, sim=sim,
             userdata=CONTROLLER_USERDATA if self.control_code == "c" else 0, screw=screw,
-            **realism)
+            contact=contact, **realism)
         self.threads = threads
         self.sensors = sensors
         self.rng = rng

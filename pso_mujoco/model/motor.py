@@ -10,7 +10,8 @@ with V the control (terminal voltage) and ω the actuator velocity, which for a
 screw transmission is the rotor speed in rad/s. R, L and Kb are read from the
 actuator's ``dynprm`` (the scene writes Table I there).
 
-MuJoCo integrates activations with forward Euler. ``current_update="euler"``
+MuJoCo integrates activations with forward Euler. The default update is "exact"
+(params.DEFAULT_CURRENT_UPDATE, since issue 23). ``current_update="euler"``
 returns the derivative above, so the current follows Euler's rule exactly as
 the issue text reads. ``current_update="exact"`` returns the mean slope over the
 step of the exact solution with V and ω held, (i_exact(t+h) − i)/h, which is
@@ -45,6 +46,7 @@ import mujoco
 
 from pso_mujoco.model import callbacks
 from pso_mujoco.model.native import BIAS_CURRENT_LIMIT, BIAS_THERMAL
+from pso_mujoco.model.params import DEFAULT_CURRENT_UPDATE
 
 __all__ = ["CURRENT_UPDATES", "limited_rate", "motor_callback", "motor_actuators"]
 
@@ -142,7 +144,8 @@ def _thermal_handler(m: mujoco.MjModel, actuator: int, exact: bool):
 
 
 @contextlib.contextmanager
-def motor_callback(model: mujoco.MjModel, *, current_update: str = "euler") -> Iterator[list[int]]:
+def motor_callback(model: mujoco.MjModel, *,
+                   current_update: str = DEFAULT_CURRENT_UPDATE) -> Iterator[list[int]]:
     """Install the motor dynamics for ``model``'s motor actuators; yields their ids.
 
     Only the actuators of this model that :func:`motor_actuators` finds are

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pso_mujoco.model.params import ObjectParams
+from pso_mujoco.model.params import DEFAULT_CURRENT_UPDATE, ObjectParams
 from pso_mujoco.model.plant import Plant
 
 __all__ = ["Trajectory", "record", "run_open_loop"]
@@ -35,7 +35,7 @@ def run_open_loop(
     duration: float,
     object: str | ObjectParams = "nominal",
     motor: str = "callback",
-    current_update: str = "euler",
+    current_update: str = DEFAULT_CURRENT_UPDATE,
     **scene_options,
 ) -> Trajectory:
     """Build a plant, apply ``voltage`` for ``duration`` seconds, and record it.

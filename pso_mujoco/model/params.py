@@ -817,8 +817,7 @@ PAPER_RIG = RigParams()
 __all__ += ["PAPER_RIG", "RigParams", "SPRING_CONTACT_TRAVEL", "STROKE"]
 
 
-# --- issue 23: the jaw-object interface (h-contact; opt-in, off by default) ------------------
-# Kept in one section of its own (a teammate edits the [rig] part of this file concurrently).
+# --- issue 23: the jaw-object interface -----------------------------------------------------
 #
 # Measured (pso_mujoco.model.sweep, tests/test_contact_band.py; nominal, 0.5 ms step, the
 # reading against the README's F/V): with MuJoCo's Euler integrator the jaw-object contact is
@@ -835,10 +834,19 @@ __all__ += ["PAPER_RIG", "RigParams", "SPRING_CONTACT_TRAVEL", "STROKE"]
 # replaced by implicit Euler's backward difference within 1 %/0.5 deg from 1 to 50 Hz
 # (sweep.backward_difference_force), and the continuous form within 2 %/3 deg to 25 Hz.
 
-#: The jaw-object interface a scene can use: "soft" (today's: MuJoCo's soft contact
-#: integrated by Euler, the default) or "implicit" (the same contact integrated by MuJoCo's
-#: "discrete" integrator, which solves it in the integration metric M + h·D + h²·K).
+#: The jaw-object interface a scene can use: "implicit" (the default wherever MuJoCo's
+#: discrete integrator supports the scene: the contact integrated by MuJoCo's "discrete"
+#: integrator, which solves it in the integration metric M + h·D + h²·K) or "soft" (the
+#: same contact integrated by Euler: rounds 1-2's plant, and the one for the sponge's flex,
+#: screw thread friction and a plant file's named integrator; scene.resolve_contact).
 CONTACT_MODELS = ("soft", "implicit")
+
+#: The callback motor's current update over a step (pso_mujoco.model.motor): "exact", the
+#: armature circuit's exact solution over the held voltage and back-EMF (zero-order hold),
+#: is the default since issue 23: with the implicit contact it takes the load cell's
+#: reading to 1.74 % at 25 Hz on nominal where "euler" (the literal forward-Euler update
+#: of rounds 1-2, the one MuJoCo's dcmotor shares) leaves +3.2 % (scripts/contact_band.py).
+DEFAULT_CURRENT_UPDATE = "exact"
 
 #: MuJoCo integrator the "implicit" interface runs (mjtIntegrator.mjINT_DISCRETE, MuJoCo's
 #: changelog 3.14.0: "the constraint solve and the implicit velocity update merge into one

@@ -38,6 +38,7 @@ from pso_mujoco.model import motor as motor_module
 from pso_mujoco.model import screw as screw_module
 from pso_mujoco.model.native import screw as native_screw
 from pso_mujoco.model.params import (
+    DEFAULT_CURRENT_UPDATE,
     MOTOR_CODES,
     ObjectParams,
     check_swap,
@@ -94,7 +95,7 @@ class Plant(callbacks.CallbackScope):
     ``jaw_position`` is the closing travel from fully open (m).
     """
 
-    def __init__(self, config: SceneConfig, *, current_update: str = "euler",
+    def __init__(self, config: SceneConfig, *, current_update: str = DEFAULT_CURRENT_UPDATE,
                  motor_code: str = "auto") -> None:
         if motor_code not in MOTOR_CODES:
             from pso_mujoco.model.params import _unknown_name_message
@@ -129,7 +130,7 @@ class Plant(callbacks.CallbackScope):
 
     @classmethod
     def make(cls, *, object: str | ObjectParams = "nominal", motor: str = "callback",
-             current_update: str = "euler", motor_code: str = "auto",
+             current_update: str = DEFAULT_CURRENT_UPDATE, motor_code: str = "auto",
              userdata: int = CONTROLLER_USERDATA, **config) -> Plant:
         """A plant from an object name (or a user object's MJCF path) and keyword options of
         :class:`SceneConfig`. ``userdata``: doubles of mjData.userdata to reserve (room for

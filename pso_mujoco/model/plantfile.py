@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
 
 from pso_mujoco.model.params import (
+    CONTACT_MODELS,
     DEFAULT_DRIVE,
     IDEAL_SCREW,
     MAX_BACKLASH,
@@ -167,6 +168,8 @@ _DRIVE = {
 _SIMULATION = {
     "timestep": _Key("time", required=False),  # None: automatic (the step rule)
     "integrator": _Key("choice", required=False, choices=INTEGRATORS),
+    # the jaw-object interface (params.CONTACT_MODELS); left out: scene.resolve_contact's rule
+    "contact": _Key("choice", required=False, choices=CONTACT_MODELS),
 }
 _SENSORS = {
     "force_noise": _Key("force", required=False, zero=True),  # N rms
@@ -298,6 +301,7 @@ class PlantSpec:
     thermal: ThermalParams | None = None  # [motor.thermal]; None: no heating
     screw: ScrewParams = IDEAL_SCREW  # the lead screw's friction and backlash ([screw])
     servo: ServoParams | None = None  # [servo]; None: the automatic design
+    contact: str | None = None  # [simulation] contact; None: scene.resolve_contact's rule
     rig: RigParams = PAPER_RIG  # [rig]: moving mass, stroke, load cell, rate, command, band
     _objects: dict = field(init=False, repr=False, compare=False)
 
@@ -323,6 +327,14 @@ class PlantSpec:
             problem = timestep_problem(self.sim.timestep, self.motor, period)
             if problem:
                 raise ValueError(f"PlantSpec.sim.timestep: {problem}")
+        if self.contact is not None:  # the flex and friction cases wait for the scene's object
+            if self.contact not in CONTACT_MODELS:
+                raise ValueError(_unknown_name_message("PlantSpec.contact", self.contact,
+                                                       CONTACT_MODELS))
+            if self.contact == "implicit" and self.sim.integrator != "euler":
+                raise ValueError(f"PlantSpec.contact 'implicit' runs MuJoCo's discrete "
+                                 f"integrator: the integrator must be 'euler', got "
+                                 f"{self.sim.integrator!r}")
         object.__setattr__(self, "sensors", tuple((str(k), v) for k, v in self.sensors))
         for name, _ in self.sensors:
             if name not in SENSOR_FIELDS:
@@ -355,6 +367,8 @@ class PlantSpec:
         (the drive realism's only where the plant turns it on)."""
         options = {"motor_params": self.motor, "drive": self.drive, "sim": self.sim,
                    "screw": self.screw}
+        if self.contact is not None:
+            options["contact"] = self.contact
         options.update(self.realism_options())
         options.update(self.rig_options())
         return options
@@ -539,6 +553,11 @@ class _Reader:
         elif "integrator" in simulation:
             sim = SimParams(timestep=automatic_timestep(motor_params, rig.control_period),
                             integrator=simulation["integrator"])
+        if simulation.get("contact") == "implicit" and simulation.get("integrator",
+                                                                      "euler") != "euler":
+            raise self.fail("simulation.contact", f"'implicit' runs MuJoCo's discrete "
+                            f"integrator in place of Euler, so it cannot go with integrator "
+                            f"{simulation['integrator']!r}; use contact = \"soft\"")
         sensors = self.table("sensors", data.get("sensors", {}))
         screw = self.screw(data.get("screw", {}), drive_params)
         servo = self.servo(data["servo"]) if "servo" in data else None
@@ -555,7 +574,7 @@ class _Reader:
                              source=self.path, description=description, screw=screw,
                              current_limit=None if current_limit is None
                              else CurrentLimit(current_limit), thermal=thermal, servo=servo,
-                             rig=rig)
+                             rig=rig, contact=simulation.get("contact"))
         except ValueError as error:  # pragma: no cover - each case is caught above
             raise ValueError(f"plant file {self.path}: {error}") from None
 

@@ -118,9 +118,10 @@ class SceneConfig:
     # gripper.xml's 0.1 kg carriage and 0..0.100 m travel as they are.
     moving_mass: float = MOVING_MASS
     stroke: float = STROKE
-    # Issue 23's jaw-object interface (params.CONTACT_MODELS): "soft" (today's, the default:
-    # the model unchanged) or "implicit" (the same contact under MuJoCo's discrete integrator).
-    contact: str = "soft"
+    # Issue 23's jaw-object interface (params.CONTACT_MODELS), resolved on construction by
+    # resolve_contact: None gives "implicit" (MuJoCo's discrete integrator) wherever the
+    # scene allows it, else "soft" (the same contact under Euler).
+    contact: str | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.userdata, int) and self.userdata >= 0):
@@ -142,18 +143,9 @@ class SceneConfig:
                              f"(the nut and the carriage move apart), got {self.moving_mass!r}")
         if not (math.isfinite(self.stroke) and 0.015 <= self.stroke <= STROKE):
             raise ValueError(f"stroke must be in [0.015, {STROKE:g}] m, got {self.stroke!r}")
-        if self.contact not in CONTACT_MODELS:
-            raise ValueError(_unknown_name_message("contact", self.contact, CONTACT_MODELS))
-        if self.contact == "implicit" and self.object.kind == "flex":
-            raise ValueError(f"contact='implicit' with the {self.object.name!r} object is "
-                             "refused: MuJoCo's discrete integrator does not support the flex "
-                             "edge stiffness and damping its flexcomp uses (sponge.xml); use "
-                             "contact='soft' with it")
-        if self.contact == "implicit" and self.screw.thread_friction:
-            raise ValueError("contact='implicit' with screw thread friction is refused: the "
-                             "screw's exact stiction computes the stopping force in the Euler "
-                             "integrator's effective mass M + h·D, which the discrete "
-                             "integrator does not use; use contact='soft' with that screw")
+        object.__setattr__(self, "contact",
+                           resolve_contact(self.contact, obj=self.object, screw=self.screw,
+                                           sim=self.sim))
 
     @classmethod
     def make(cls, *, object: str | ObjectParams = "nominal", motor: str = "callback",
@@ -162,16 +154,49 @@ class SceneConfig:
              current_limit: CurrentLimit | float | None = None,
              thermal: ThermalParams | None = None,
              screw: ScrewParams = IDEAL_SCREW, moving_mass: float = MOVING_MASS,
-             stroke: float = STROKE, contact: str = "soft") -> SceneConfig:
+             stroke: float = STROKE, contact: str | None = None) -> SceneConfig:
         """A config from an object name, a user object's MJCF path (or ObjectParams).
         ``current_limit``: a CurrentLimit or its I_max in A. ``contact``: the jaw-object
-        interface, "soft" (default) or "implicit" (params.CONTACT_MODELS)."""
+        interface, "implicit" or "soft" (params.CONTACT_MODELS; None: resolve_contact's rule)."""
         obj = resolve_object(object)
         if isinstance(current_limit, (int, float)) and not isinstance(current_limit, bool):
             current_limit = CurrentLimit(float(current_limit))
         return cls(object=obj, motor=motor, motor_params=motor_params, drive=drive, sim=sim,
                    userdata=userdata, current_limit=current_limit, thermal=thermal,
                    screw=screw, moving_mass=moving_mass, stroke=stroke, contact=contact)
+
+
+def resolve_contact(contact: str | None, *, obj: ObjectParams, screw: ScrewParams,
+                    sim: SimParams) -> str:
+    """The jaw-object interface a scene runs (params.CONTACT_MODELS), by one rule.
+
+    None: "implicit" (the contact under MuJoCo's discrete integrator, issue 23) unless the
+    scene needs Euler: the sponge's flex (the discrete integrator does not take its edge
+    stiffness and damping), screw thread friction (its exact stiction stops the jaw in
+    Euler's effective mass M + h·D) or an integrator other than Euler named in ``sim``;
+    those get "soft". A name asked for is checked against the same three conditions.
+    """
+    if contact is None:
+        if obj.kind == "flex" or screw.thread_friction or sim.integrator != "euler":
+            return "soft"
+        return "implicit"
+    if contact not in CONTACT_MODELS:
+        raise ValueError(_unknown_name_message("contact", contact, CONTACT_MODELS))
+    if contact == "implicit" and obj.kind == "flex":
+        raise ValueError(f"contact='implicit' with the {obj.name!r} object is "
+                         "refused: MuJoCo's discrete integrator does not support the flex "
+                         "edge stiffness and damping its flexcomp uses (sponge.xml); use "
+                         "contact='soft' with it")
+    if contact == "implicit" and screw.thread_friction:
+        raise ValueError("contact='implicit' with screw thread friction is refused: the "
+                         "screw's exact stiction computes the stopping force in the Euler "
+                         "integrator's effective mass M + h·D, which the discrete "
+                         "integrator does not use; use contact='soft' with that screw")
+    if contact == "implicit" and sim.integrator != "euler":
+        raise ValueError(f"contact='implicit' runs MuJoCo's discrete integrator, so "
+                         f"sim.integrator must be 'euler' (the base it replaces), got "
+                         f"{sim.integrator!r}; use contact='soft' with that integrator")
+    return contact
 
 
 def _check_realism(config: SceneConfig) -> None:

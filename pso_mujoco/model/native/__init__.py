@@ -53,6 +53,7 @@ import mujoco
 
 from pso_mujoco.model.native import build as _build
 from pso_mujoco.model.native.build import CannotChain, NativeUnavailable
+from pso_mujoco.model.params import DEFAULT_CURRENT_UPDATE
 
 __all__ = [
     "BIAS_CURRENT_LIMIT",
@@ -137,7 +138,8 @@ def tagged_motors(model: mujoco.MjModel) -> list[int]:
 
 
 @contextlib.contextmanager
-def motor_callback(model: mujoco.MjModel, *, current_update: str = "euler") -> Iterator[list[int]]:
+def motor_callback(model: mujoco.MjModel, *,
+                   current_update: str = DEFAULT_CURRENT_UPDATE) -> Iterator[list[int]]:
     """Install the C motor dynamics for ``model``'s tagged motor actuators; yields their ids.
 
     Raises :class:`NativeUnavailable` if the library is not there and :class:`CannotChain`
