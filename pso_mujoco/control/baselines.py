@@ -35,7 +35,7 @@ floor of the hold ISE. The derivation:
   p* = p_c + F_cmd/K̂ from the contact travel p_c (the last travel at which the load cell
   read below ``contact_force``, 0.5 N), and T = (p* − p)/v from the speed at the switch
   (clamped to [1, 200] ms). The switch comes ``lead`` (s) of force rise early, e ≤ K̂ v
-  lead, for the sensors' delay.
+  lead, for the sampling's delay.
 * Along that path a position servo (the envelope's Kp, Kd, with the path's speed fed
   forward) runs with the drive's own feed-forward: the static voltage R F/(N Km) that
   holds the force, and the voltage for the path's speed and deceleration,
@@ -206,9 +206,10 @@ class TimeOptimalParams:
 TIME_OPTIMAL_SPACE = ParameterSpace(names=("lead", "hold"), units=("s", "s"),
                                     lower=(1e-4, 1e-3), upper=(0.05, 1.0),
                                     type=TimeOptimalParams)
-#: The given settings: 0.5 ms of lead (the sensors' one-physics-step delay; measured, 0.5 ms gives
-#: ISE / floor 1.08 on the hard object, 1 ms 1.08, 2.5 ms 1.34), a 50 ms hold integral (slower
-#: than the 60 rad/s servo it moves).
+#: The given settings: 0.5 ms of lead (half the 1 ms control period, the sample-and-hold's
+#: mean delay; before issue 23 also the sensors' one physics step, which the default interface
+#: no longer has; measured then, 0.5 ms gave ISE / floor 1.08 on the hard object, 1 ms 1.08,
+#: 2.5 ms 1.34), a 50 ms hold integral (slower than the 60 rad/s servo it moves).
 TIME_OPTIMAL_DEFAULT = TimeOptimalParams(lead=5e-4, hold=0.05)
 
 _IDLE, _APPROACH, _TRACK = 0, 1, 2  # the switching law's phases

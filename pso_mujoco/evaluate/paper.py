@@ -8,13 +8,15 @@ cycle on it and the evaluator, which runs the same
 :class:`~pso_mujoco.evaluate.online.InStepEvaluator`.
 
 **Sensors and delay.** :class:`PaperEvaluator` hands the controller the force and
-angle of one plant step before the tick, as
-:class:`~pso_mujoco.evaluate.online.InStepControl` does on the MuJoCo plant (whose
-sensors hold the previous physics step; issue 23 found the load cell's to be the
-force of the step ending at the tick, so this is one step more: kept until the
-jaw-object interface's default flips, README "Sensors"): with the default 0.5 ms
-step that is the MuJoCo plant's delay; with ``timestep`` equal to the control period it is one
-control tick.
+angle of one plant step before the tick. The MuJoCo plant's in-step controller reads the
+state at the tick (issue 23, tests/test_sensor_timing.py: the encoder the present state's,
+the load cell the force of the step ending at the tick), so this plant's reading is one
+plant step (0.5 ms) older. It is kept on purpose: the paper plant's supply voltage
+(:data:`~pso_mujoco.model.paper_plant.PAPER_SUPPLY_VOLTAGE`, 3 V) is the largest whole volt
+that brakes inside the band with this delay, and without it the rule's answer moves with
+the voltage-dependent approach (4 V brakes at 11.35 N, 5 V at 11.82 N), so the
+reproduction would need a new supply rule. With ``timestep`` equal to the control period
+the delay is one control tick.
 """
 
 from __future__ import annotations

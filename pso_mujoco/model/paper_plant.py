@@ -33,12 +33,9 @@ each step, as the controller's sample-and-hold does, the samples are exact.
 **Sensors and delay.** The encoder reads ``rotor_angle`` = θ + ``contact_angle``:
 its zero is the open position, ``contact_angle`` rad before the contact point.
 :class:`PaperEvaluator` hands the controller the force and angle of one plant
-step before the tick, as :class:`~pso_mujoco.evaluate.online.InStepControl` does on
-the MuJoCo plant (whose sensors hold the previous physics step; issue 23 found the
-load cell's to be the force of the step ending at the tick, so this is one step more:
-kept until the jaw-object interface's default flips, README "Sensors"): with the
-default 0.5 ms step that is the MuJoCo plant's delay; with ``timestep`` equal to the
-control period it is one control tick.
+step before the tick: one plant step older than the MuJoCo plant's in-step controller
+reads since issue 23, kept on purpose (the supply voltage's rule rests on it; the
+evaluator's module docstring says why).
 
 **Controller form.** Both forms of :mod:`pso_mujoco.control` run here; the
 default (:data:`DEFAULT_FORM`) is the indirect one, as on the MuJoCo plant. The
