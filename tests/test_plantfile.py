@@ -163,6 +163,10 @@ def test_sensor_fields_are_the_sensor_models():
     (MOTOR + DRIVE + '[sensors]\nforce_noise = "-1 N"\n', "sensors.force_noise", "must be >= 0"),
     (MOTOR + DRIVE + '[simulation]\nintegrator = "rk4"\n', "simulation.integrator",
      "unknown value 'rk4': expected one of euler, implicitfast, implicit"),
+    (MOTOR + DRIVE + '[simulation]\ncontact = "implict"\n', "simulation.contact",
+     "unknown value 'implict': expected one of soft, implicit"),
+    (MOTOR + DRIVE + '[simulation]\nintegrator = "implicitfast"\ncontact = "implicit"\n',
+     "simulation.contact", "'implicit' runs MuJoCo's discrete integrator in place of Euler"),
     (MOTOR + DRIVE + '[simulation]\ntimestep = "0.3 ms"\n', "simulation.timestep",
      "does not divide the 1 ms control period"),
     (MOTOR.replace("30 mH", "2 mH") + DRIVE + '[simulation]\ntimestep = "0.5 ms"\n',
@@ -186,6 +190,25 @@ def test_a_bad_file_is_one_line_naming_the_file_and_key(tmp_path, text, key, mes
     assert "\n" not in text
     assert text.startswith(f"plant file {path}: ")
     assert key in text and message in text, text
+
+
+def test_the_simulation_contact_key_sets_the_interface(tmp_path):
+    """[simulation] contact (issue 23): left out, scene.resolve_contact's rule (the implicit
+    interface on the paper's plant, Euler where an integrator is named); "soft" puts
+    rounds 1-2's Euler contact back, in the scene of every evaluator."""
+    default = load_plant(_write(tmp_path, MOTOR + DRIVE))
+    assert default.contact is None
+    assert SceneConfig.make(**default.scene_options()).contact == "implicit"
+    soft = load_plant(_write(tmp_path, MOTOR + DRIVE + '[simulation]\ncontact = "soft"\n'))
+    assert soft.contact == "soft"
+    model = load_model(SceneConfig.make(**soft.scene_options()))
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    assert BatchEvaluator(plant=soft).scene.contact == "soft"
+    with Plant.make(**soft.scene_options()) as plant:
+        assert plant.model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    named = load_plant(_write(tmp_path, MOTOR + DRIVE + '[simulation]\nintegrator = '
+                                                         '"implicitfast"\n'))
+    assert SceneConfig.make(**named.scene_options()).contact == "soft"
 
 
 def test_a_missing_file_is_one_line(tmp_path):
