@@ -27,7 +27,7 @@ _WHERE = {
     "GripResult": "pso_mujoco.job",
     "JobConfig": "pso_mujoco.job",
     "run_job": "pso_mujoco.job",
-    "write_outputs": "pso_mujoco.job",
+    "write_outputs": "pso_mujoco.outputs",
     "load_plant": "pso_mujoco.model.plantfile",
     "PlantSpec": "pso_mujoco.model.plantfile",
     "Study": "pso_mujoco.studies.grid",

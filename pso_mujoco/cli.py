@@ -472,7 +472,8 @@ def _main(argv: list[str] | None, *, prog: str) -> int:
         print(f"{prog}: error: {error}", file=sys.stderr)
         return 2
 
-    from pso_mujoco.job import run_compare, run_job, write_compare_outputs, write_outputs
+    from pso_mujoco.job import run_compare, run_job
+    from pso_mujoco.outputs import write_compare_outputs, write_outputs
 
     runs = 2 if args.compare else 1
     stem = f"{config.name}-compare" if args.compare else config.name

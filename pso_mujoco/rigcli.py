@@ -275,7 +275,8 @@ def _record(args, link) -> None:
 
 
 def _tune(args, config, argv, prog) -> int:
-    from pso_mujoco.job import run_rig_job, write_outputs
+    from pso_mujoco.job import run_rig_job
+    from pso_mujoco.outputs import write_outputs
 
     stem = config.name
     outputs = [os.path.join(args.out, f"{stem}.{ext}") for ext in ("png", "csv", "json")]

@@ -21,7 +21,8 @@ import pytest
 
 from pso_mujoco.control.types import ImpedanceParams
 from pso_mujoco.evaluate.metrics import FOUND_TOLERANCE, last_gain_iteration
-from pso_mujoco.job import JobConfig, JobResult, summary
+from pso_mujoco.job import JobConfig, JobResult
+from pso_mujoco.outputs import summary
 from pso_mujoco.tune.pso import ParticleSwarm, PSOConfig
 
 INF = math.inf

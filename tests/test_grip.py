@@ -171,12 +171,12 @@ def test_grip_video_decodes_with_frames_that_show_the_grip(tmp_path):
 
 
 def test_rendering_failure_keeps_summary_and_figure(tmp_path, monkeypatch, capsys):
-    import pso_mujoco.job as job
+    import pso_mujoco.outputs as outputs
 
     def broken(*_args, **_kwargs):
         raise RuntimeError("simulated GL failure")
 
-    monkeypatch.setattr(job, "render_final_grip", broken)
+    monkeypatch.setattr(outputs, "render_final_grip", broken)
     monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
     code = grip.main(["--object", "hard", "--iterations", "1", "--particles", "2",
                       "--out", str(tmp_path)])

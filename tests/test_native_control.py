@@ -373,7 +373,8 @@ def test_swarm_objects_per_simulation_and_the_unfinished_cycle():
 
 # --- the job ----------------------------------------------------------------------------
 def test_the_job_logs_and_reports_the_control_code():
-    from pso_mujoco.job import JobConfig, run_job, summary
+    from pso_mujoco.job import JobConfig, run_job
+    from pso_mujoco.outputs import summary
 
     summaries = {}
     for code in ("auto", "python"):

@@ -12,8 +12,9 @@ import time
 import numpy as np
 import pytest
 
-from pso_mujoco.job import JobConfig, run_job, write_outputs
+from pso_mujoco.job import JobConfig, run_job
 from pso_mujoco.model.params import DEFAULT_DRIVE, TABLE_I
+from pso_mujoco.outputs import write_outputs
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCRIPT = os.path.join(ROOT, "scripts", "grip.py")
@@ -87,7 +88,7 @@ def test_compare_writes_one_figure_video_and_summary(tmp_path):
         assert run["final"]["object"] == "soft"
         assert run["final"]["ise"] >= data["speed_limited_floor_N2s"] * 0.999
     # The console's lines: the final grip's ratio to the floor (the figure's headline is the
-    # same number, job.compare_line) and the settle time in ms, not 1.2839999999696374 s.
+    # same number, outputs.compare_line) and the settle time in ms, not 1.2839999999696374 s.
     floor = data["speed_limited_floor_N2s"]
     for label, run in (("adaptive", adaptive), ("non-adaptive (frozen)", frozen)):
         line = next(line for line in done.stdout.splitlines() if line.strip().startswith(label))

@@ -35,7 +35,8 @@ import pytest
 
 from pso_mujoco.control.sensors import SensorModel
 from pso_mujoco.evaluate.faults import Fault
-from pso_mujoco.job import JobConfig, run_job, summary
+from pso_mujoco.job import JobConfig, run_job
+from pso_mujoco.outputs import summary
 from pso_mujoco.provenance import versions
 from pso_mujoco.studies import reproduction as rp
 

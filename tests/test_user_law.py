@@ -20,7 +20,8 @@ import pytest
 import pso_mujoco as pm
 from pso_mujoco.control.baselines import PIForce
 from pso_mujoco.control.userlaw import Law, Param, law_label, load_law
-from pso_mujoco.job import JobConfig, run_job, summary
+from pso_mujoco.job import JobConfig, run_job
+from pso_mujoco.outputs import summary
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "p_law.py"
