@@ -109,6 +109,23 @@ class JobConfig:
     resolved_controller: ControllerPreset = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        # Resolved first (the plant, the object, the controller), then checked in this
+        # order: the first bad argument is the one the error names.
+        spec, obj, preset = self._resolve()
+        self._check_choices(preset)
+        self._check_modes(spec, preset)
+        self._check_force(spec)
+        for name in ("iterations", "particles"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        self._check_change(spec, obj, preset)
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+    def _resolve(self) -> tuple[PlantSpec, ObjectParams, ControllerPreset]:
+        """The plant, the object, faults, sensors and the controller, as every layer below
+        gets them (the resolved_* fields)."""
         spec = _resolve_plant(self.plant)
         object.__setattr__(self, "resolved_plant", spec)
         if self.force is None:
@@ -137,6 +154,10 @@ class JobConfig:
         if preset.for_motor is not None:  # its law on this plant's motor (time-optimal)
             preset = dataclasses.replace(preset, law=preset.law_for(spec.motor), for_motor=None)
         object.__setattr__(self, "resolved_controller", preset)
+        return spec, obj, preset
+
+    def _check_choices(self, preset: ControllerPreset) -> None:
+        """The names (tuner, codes, motor, mode) and threads."""
         if self.tuner not in TUNERS:
             raise ValueError(_unknown_name_message("tuner", self.tuner, TUNERS))
         need = MIN_POPULATION.get(self.tuner, 1)
@@ -157,6 +178,9 @@ class JobConfig:
         if self.mode == "online" and self.threads != 1:
             raise ValueError(f"threads: only with mode='batch', got threads={self.threads} "
                              f"with mode={self.mode!r}")
+
+    def _check_modes(self, spec: PlantSpec, preset: ControllerPreset) -> None:
+        """What the native motor and batch mode cannot run."""
         native = "motor='native'" if self.motor == "native" else (
             "mode='batch' (the native motor)" if self.mode == "batch" else None)
         if native and spec.current_limit is not None and spec.thermal is not None:
@@ -168,6 +192,9 @@ class JobConfig:
         if self.mode == "batch" and self.faults:
             raise ValueError("faults: injected in online mode only (mode='batch' runs "
                              "independent copies with no fault injection)")
+
+    def _check_force(self, spec: PlantSpec) -> None:
+        """The force command: > 0 and below the plant's force limit."""
         limit = spec.rig.force_limit
         if not (math.isfinite(self.force) and 0 < self.force < limit):
             rig = spec.rig
@@ -178,10 +205,10 @@ class JobConfig:
                      f"{rig.safety_factor:g})")
             raise ValueError(f"force: expected a force > 0 N and below {where}, got "
                              f"{self.force!r}")
-        for name in ("iterations", "particles"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 1):
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+
+    def _check_change(self, spec: PlantSpec, obj: ObjectParams,
+                      preset: ControllerPreset) -> None:
+        """The mid-run change: both or neither, a tuned controller, a swappable object."""
         if (self.change_to is None) != (self.change_at is None):
             raise ValueError("change_to and change_at: give both or neither")
         if self.change_to is not None:
@@ -198,8 +225,6 @@ class JobConfig:
         elif not self.adapt:
             raise ValueError("adapt=False (the non-adaptive run) needs a change: give "
                              "change_to and change_at")
-        if not (isinstance(self.seed, int) and self.seed >= 0):
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
 
     @property
     def controller_name(self) -> str:

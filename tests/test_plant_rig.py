@@ -54,8 +54,8 @@ def test_every_rig_key_reaches_the_model_controller_and_job():
     job = JobConfig(plant=spec, object="firm")
     assert job.force == 20.0
     assert JobConfig(plant=spec, object="firm", force=12.0).force == 12.0
-    with pytest.raises(ValueError, match=r"force must be > 0 and below the force limit .* "
-                                         r"245.2 N, got 300"):
+    with pytest.raises(ValueError, match=r"^force: expected a force > 0 N and below the force "
+                                         r"limit 245.2 N \(.*\), got 300"):
         JobConfig(plant=spec, object="firm", force=300.0)
 
 
