@@ -972,14 +972,20 @@ def compare_summary(result: CompareResult, *, figure: str, video: str | None) ->
     return {"object": result.adaptive.config.label, "change": summary(
         result.adaptive, video=None, figure="")["change"], "seed": result.adaptive.config.seed,
         "speed_limited_floor_N2s": result.floor, **runs, "figure": figure, "video": video,
-        "versions": versions()}
+        "video_frames": None, "versions": versions()}
 
 
 def write_compare_outputs(result: CompareResult, *, out_dir: str, video: bool = True,
                           width: int = 640, height: int = 360, fps: int = 30,
                           camera: str = "overview") -> dict:
-    """``<name>-compare.png``, ``.json`` and a side-by-side ``.mp4`` (adaptive left)."""
-    from pso_mujoco.render import write_video
+    """``<name>-compare.png``, ``.json``, a side-by-side ``.mp4`` (adaptive left, both on
+    one clock from the close command) and its per-frame ``-frames.csv``."""
+    from pso_mujoco.compare_video import (
+        ADAPTIVE_COLOUR,
+        FROZEN_COLOUR,
+        CompareSide,
+        write_compare_video,
+    )
 
     os.makedirs(out_dir, exist_ok=True)
     stem = os.path.join(out_dir, result.name)
@@ -988,13 +994,20 @@ def write_compare_outputs(result: CompareResult, *, out_dir: str, video: bool = 
     data = compare_summary(result, figure=figure, video=None)
     write_json_atomic(f"{stem}.json", data)
     if video:
-        half = (width // 2) // 2 * 2
-        sides = [render_final_grip(run, width=half, height=height, camera=camera)
-                 for run in (result.adaptive, result.frozen)]
-        length = max(len(frames) for frames in sides)
-        sides = [frames + [frames[-1]] * (length - len(frames)) for frames in sides]
-        frames = [np.concatenate(pair, axis=1) for pair in zip(*sides, strict=True)]
-        write_video(f"{stem}.mp4", frames, fps=fps)
+        config = result.adaptive.config
+        sides = [CompareSide(label=label, colour=colour, model=run.model, final=run.final,
+                             phases=phase_labels(run.final),
+                             params=_params_panel(run.final.params, config).replace("\n", "   "))
+                 for label, colour, run in (("adaptive", ADAPTIVE_COLOUR, result.adaptive),
+                                            ("non-adaptive (frozen)", FROZEN_COLOUR,
+                                             result.frozen))]
+        title = (f"final grip on {_object_text(config.final_object)}, after "
+                 f"{config.resolved_object.name} → {config.change_to} before iteration "
+                 f"{config.change_at}; same seed, same camera")
+        write_compare_video(f"{stem}.mp4", sides, frames_csv=f"{stem}-frames.csv",
+                            width=width, height=height, fps=fps, camera=camera, title=title,
+                            force_command=config.force, floor=result.floor)
         data["video"] = f"{stem}.mp4"
+        data["video_frames"] = f"{stem}-frames.csv"
         write_json_atomic(f"{stem}.json", data)
     return data
