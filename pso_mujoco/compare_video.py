@@ -67,8 +67,8 @@ class CompareLayout:
     strip: tuple[int, int, int, int]  # the label strip
     label: tuple[int, int, int, int]  # the run's name
     stamp: tuple[int, int, int, int]  # "t = +0.53 s"
-    badge_at: int  # px, the phase badge's left edge
-    badge: tuple[int, int, int, int]  # a probe inside the phase badge (always coloured)
+    badge_at: tuple[int, int, int]  # px, the phase badge's top, height and left padding
+    badge: tuple[int, int, int, int]  # a probe in the badge's left padding (its colour)
     scene: tuple[int, int, int, int]
     chart: tuple[int, int, int, int]
     pad: int  # px of margin kept free of text at each half's edges
@@ -88,17 +88,17 @@ class CompareLayout:
         pad = max(int(round(6 * s)), 3)
         line = int(round(16 * s))
         top = header_h + int(round(2 * s))
-        badge_y = top + line
-        badge_at = half - pad - int(round(76 * s))
+        badge_y, badge_x = top + line, half - pad - int(round(78 * s))
+        badge_h, badge_pad = max(int(round(15 * s)), 11), max(int(round(8 * s)), 6)
         return cls(
             width=width, height=height, half=half, scale=s,
             header=(0, header_h, 0, width),
             strip=(header_h, scene_top, 0, half),
             label=(top, top + line, pad, half // 2),
             stamp=(top, top + line, half - pad - int(round(92 * s)), half - pad),
-            badge_at=badge_at,
-            badge=(badge_y + int(round(5 * s)), badge_y + int(round(10 * s)),
-                   badge_at + int(round(4 * s)), badge_at + int(round(12 * s))),
+            badge_at=(badge_y, badge_h, badge_pad),
+            badge=(badge_y + badge_h // 2 - 2, badge_y + badge_h // 2 + 2, badge_x + 1,
+                   badge_x + badge_pad - 2),
             scene=(scene_top, scene_top + scene_h, 0, half),
             chart=(height - chart_h, height, 0, width),
             pad=pad)
@@ -219,6 +219,8 @@ class _Writer:
     def text(self, xy, text: str, *, size: float, width: float, bold: bool = False,
              fill=_TEXT, anchor: str = "la") -> tuple[int, int, int, int]:
         font = self.fitted(text, size, width, bold)
+        while len(text) > 1 and self._pen.textlength(text, font=font) > width:
+            text = text[:-2] + "…"  # too long even at the smallest size: cut, not clipped
         self._pen.text(xy, text, font=font, fill=fill, anchor=anchor)
         return self._pen.textbbox(xy, text, font=font, anchor=anchor)
 
@@ -344,16 +346,19 @@ def _strip(layout: CompareLayout, side: CompareSide, width: int, *, time: float,
     write.text((width - pad, top), f"t = {time:+.2f} s", size=11 * s, bold=True,
                anchor="ra", width=width - pad - stamp_left)
     # Line 2: the load cell, the error, and the phase badge at a fixed place.
-    badge_left = layout.badge_at
+    badge_left = layout.badge[2] - 1
+    badge_top, badge_h, badge_pad = layout.badge_at
+    badge_top -= y0
     write.text((pad, top + line), f"{force:5.2f} N  error {command - force:+.2f} N",
                size=11 * s, fill=(214, 39, 40) if command > 0 else _TEXT,
                width=badge_left - 2 * pad - 4)
     colour = PHASE_COLOURS.get(phase, (110, 110, 110))
-    font = write.fitted(phase, 10.5 * s, width - pad - badge_left - 6, bold=True)
-    box = pen.textbbox((badge_left + 3, top + line), phase, font=font)
-    pen.rounded_rectangle((badge_left, box[1] - 2, min(box[2] + 3, width - pad), box[3] + 2),
-                          radius=3, fill=colour)
-    pen.text((badge_left + 3, top + line), phase, font=font, fill=(255, 255, 255))
+    font = write.fitted(phase, 10.5 * s, width - pad - badge_left - 2 * badge_pad, bold=True)
+    middle = (badge_left + badge_pad, badge_top + badge_h / 2)
+    right = pen.textbbox(middle, phase, font=font, anchor="lm")[2]
+    pen.rounded_rectangle((badge_left, badge_top, min(right + badge_pad, width - pad),
+                           badge_top + badge_h - 1), radius=3, fill=colour)
+    pen.text(middle, phase, font=font, fill=(255, 255, 255), anchor="lm")
     # Line 3: the hold ISE so far against the floor; line 4: the parameters.
     write.text((pad, top + 2 * line),
                f"hold ISE so far {so_far:.3g} N²·s ({so_far / floor:.2f}× the floor "
