@@ -75,6 +75,10 @@ OBJECT_NAMES = tuple(OBJECTS)
 CONTROLLER_NAMES = tuple(CONTROLLERS)
 MOTOR_NAMES = MOTOR_BACKENDS
 MODE_NAMES = MODES
+#: --compare without --change-to/--change-at: the spring object swapped in, before the
+#: middle iteration (iterations // 2 + 1). Soft -> hard is where adaptation helps most on
+#: this plant; to a soft object the jaw's top speed leaves nothing to gain (docs/compare.md).
+COMPARE_CHANGE_TO = "hard"
 
 
 def _object(value: str) -> str:
@@ -196,7 +200,8 @@ def build_parser(prog: str = "grip.py") -> Parser:
                    help="run the tuned controller through the change twice, adaptive and "
                         "non-adaptive (tuning stopped at the change, gains frozen), with the "
                         "same seed: one figure, one side-by-side video, one summary "
-                        "(<object>-to-<object>-compare.*)")
+                        "(<object>-to-<object>-compare.*); without --change-to/--change-at "
+                        f"the change is to {COMPARE_CHANGE_TO} before the middle iteration")
     p.add_argument("--width", type=_even_size(1280), default=640, help="video width (default 640)")
     p.add_argument("--height", type=_even_size(720), default=360,
                    help="video height (default 360)")
@@ -270,6 +275,12 @@ def parse(argv: list[str], *, prog: str = "grip.py") -> argparse.Namespace:
     """The command line, checked without mujoco and without writing anything."""
     args = build_parser(prog).parse_args(argv)
     _load_plant(args)
+    if args.compare and args.change_to is None and args.change_at is None:
+        if args.object == COMPARE_CHANGE_TO:
+            raise UsageError(f"argument --compare: the default change is to "
+                             f"{COMPARE_CHANGE_TO}, which --object already is: give "
+                             "--change-to and --change-at")
+        args.change_to, args.change_at = COMPARE_CHANGE_TO, args.iterations // 2 + 1
     if (args.change_to is None) != (args.change_at is None):
         raise UsageError("argument --change-to/--change-at: give both or neither")
     if args.threads != 1 and args.mode != "batch":
@@ -295,8 +306,6 @@ def parse(argv: list[str], *, prog: str = "grip.py") -> argparse.Namespace:
                          f"{args.controller} controller tunes its own (m, b, k))")
     if args.impedance is not None:
         _check_impedance(args.impedance)
-    if args.compare and args.change_to is None:
-        raise UsageError("argument --compare: needs a change (--change-to and --change-at)")
     if args.compare and args.controller == "fixed":
         raise UsageError("argument --compare: compares a tuned controller with and without "
                          "adaptation: not with --controller fixed")

@@ -129,7 +129,8 @@ TABLE = [
         "ImpedanceParams.m must be finite and > 0, got -1.0"),
     Bad("grip", (*G, "--controller", "fixed", "--impedance", "0.1", "nan", "1"), "--impedance",
         "ImpedanceParams.b must be finite and > 0, got nan"),
-    Bad("grip", (*G, "--compare"), "--compare", "needs a change"),
+    Bad("grip", (*G, "--object", "hard", "--compare"), "--compare",
+        "the default change is to hard, which --object already is"),
     Bad("grip", (*G, "--compare", *NOMINAL_TO_SOFT, "--summary", "{tmp}/s.json"), "--summary",
         "not with --compare"),
     Bad("grip", (*G, "--object", "sponge", "--change-to", "soft", "--change-at", "1"),
@@ -344,8 +345,8 @@ UNREACHABLE = {
         '(tests/test_rig.py: a dead link)',
     'pso_mujoco/cli.py:parse: '
     'UsageError: argument --compare: compares a tuned con':
-        'dead code: --compare needs a change (checked before), and --controller fixed with a '
-        'change is refused before it',
+        'dead code: --compare has a change by then (given, or the default one), and '
+        '--controller fixed with a change is refused before it',
     'pso_mujoco/studies/runner.py:Study.runs: '
     'StudyError: empty grid: study … has no grids':
         "the study scripts always build one grid (or take a suite's)",

@@ -155,3 +155,16 @@ def test_hold_ise_so_far_ends_at_the_cycle_score(compared):
 def test_compare_layout_refuses_a_too_small_frame():
     with pytest.raises(ValueError, match="at least 320 × 180, got 200 × 120"):
         CompareLayout.for_size(200, 120)
+
+
+def test_compare_without_a_change_takes_the_default_change():
+    from pso_mujoco.cli import COMPARE_CHANGE_TO, parse
+
+    args = parse(["--compare"])
+    assert (args.object, args.change_to, args.change_at) == ("soft", COMPARE_CHANGE_TO, 7)
+    assert COMPARE_CHANGE_TO == "hard"  # docs/compare.md: where adaptation shows most
+    args = parse(["--compare", "--iterations", "5", "--object", "nominal"])
+    assert (args.change_to, args.change_at) == ("hard", 3)
+    given = parse(["--compare", "--change-to", "soft", "--change-at", "2", "--object",
+                   "nominal"])
+    assert (given.change_to, given.change_at) == ("soft", 2)

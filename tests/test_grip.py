@@ -205,7 +205,9 @@ def test_rendering_failure_keeps_summary_and_figure(tmp_path, monkeypatch, capsy
         (["--impedance", "0.1", "10", "1"], "argument --impedance: only with --controller fixed"),
         (["--controller", "fixed", "--change-to", "soft", "--change-at", "2"],
          "the fixed controller runs no tuning"),
-        (["--compare"], "argument --compare: needs a change"),
+        (["--object", "hard", "--compare"], "argument --compare: the default change is to "
+         "hard, which --object already is: give --change-to and --change-at"),
+        (["--compare", "--change-at", "3"], "argument --change-to/--change-at: give both"),
         (["--object", "sponge", "--change-to", "soft", "--change-at", "1"],
          "'sponge' is a flex object"),
         (["--width", "333"], "argument --width: expected an even number of pixels"),
