@@ -3,11 +3,12 @@
 Both final grips are shown at the same time from their close command (the grip cycle's
 force step, t = 0 in each half), so the halves are in the same phase of the cycle in every
 frame: the close command falls on the same frame in both. Each half has a label strip
-(which run, the live load cell and force error, the phase, the hold ISE so far against
-its final value and the speed-limited floor, the tuned parameters) over its scene, from the
-same camera; one chart below both draws the two load cells against the command up to the
-present time. A CSV beside the video records, per frame, the simulated time and readout
-each half shows (so a test reads the clock back without reading pixels).
+(which run, the clock, the live load cell and force error, the phase, the hold ISE so far
+against the speed-limited floor, the tuned parameters) over its scene, from the same
+camera. One chart below both draws the two load cells against the command, and the two
+hold ISEs so far against the floor, up to the present time. A CSV beside the video
+records, per frame, the simulated time and readout each half shows (so a test reads the
+clock back without reading pixels).
 
 Every text is fitted to its box (the font shrinks until it fits): nothing is clipped at a
 half's edge, whatever the size.
@@ -122,11 +123,13 @@ def hold_ise_so_far(final) -> np.ndarray:
 
 
 class _Chart:
-    """Both load cells and the command against time from the close command, drawn up to
-    the present (the ForcePanel's trick: two matplotlib images, columns copied per frame)."""
+    """Both load cells against the command (left) and both hold ISEs so far against the
+    speed-limited floor (right), on the time from the close command, drawn up to the
+    present (the ForcePanel's trick: two matplotlib images, columns copied per frame)."""
 
-    def __init__(self, sides: Sequence[CompareSide], *, width: int, height: int,
-                 span: tuple[float, float], force_command: float, scale: float) -> None:
+    def __init__(self, sides: Sequence[CompareSide], ise: Sequence[np.ndarray], *,
+                 width: int, height: int, span: tuple[float, float], force_command: float,
+                 floor: float, scale: float) -> None:
         import matplotlib
 
         matplotlib.use("Agg")
@@ -138,49 +141,61 @@ class _Chart:
         canvas = FigureCanvasAgg(figure)
         s = scale
         bottom, top = 30 * s / height, 1.0 - 20 * s / height
-        ax = figure.add_axes((0.075, bottom, 0.905, top - bottom))
+        force_ax = figure.add_axes((0.075, bottom, 0.545, top - bottom))
+        ise_ax = figure.add_axes((0.715, bottom, 0.265, top - bottom))
         t0, t1 = span
         peak = max(float(np.nanmax(side.final.force)) for side in sides)
-        ax.set_xlim(t0, t1)
-        ax.set_ylim(0.0, max(peak, force_command) * 1.15 + 0.5)
-        ax.set_xlabel("time from the close command (s)", fontsize=7.5 * s, labelpad=1)
-        ax.set_ylabel("force (N)", fontsize=7.5 * s, labelpad=1)
-        ax.tick_params(labelsize=7 * s, pad=1.5)
-        ax.grid(True, alpha=0.25, lw=0.5)
-        lines = [matplotlib.lines.Line2D([], [], color=np.array(side.colour) / 255, lw=1.5,
-                                         ls="-" if index == 0 else "--", label=side.label)
-                 for index, side in enumerate(sides)]
+        force_ax.set_ylim(0.0, max(peak, force_command) * 1.15 + 0.5)
+        force_ax.set_ylabel("force (N)", fontsize=7.5 * s, labelpad=1)
+        ise_ax.set_ylim(0.0, max(float(values[-1]) for values in ise) * 1.15)
+        ise_ax.set_ylabel("hold ISE (N²·s)", fontsize=7.5 * s, labelpad=1)
+        for ax in (force_ax, ise_ax):
+            ax.set_xlim(t0, t1)
+            ax.tick_params(labelsize=7 * s, pad=1.5)
+            ax.grid(True, alpha=0.25, lw=0.5)
+            ax.yaxis.get_offset_text().set_fontsize(6.5 * s)
+        force_ax.set_xlabel("time from the close command (s)", fontsize=7.5 * s, labelpad=1)
+        ise_ax.set_xlabel("time (s)", fontsize=7.5 * s, labelpad=1)
+        styles = [dict(color=np.array(side.colour) / 255, ls="-" if index == 0 else "--")
+                  for index, side in enumerate(sides)]
+        lines = [matplotlib.lines.Line2D([], [], lw=1.5, label=side.label, **style)
+                 for side, style in zip(sides, styles, strict=True)]
         lines.append(matplotlib.lines.Line2D([], [], color="0.3", lw=1.0, ls=":",
                                              label=f"command {force_command:g} N"))
-        figure.legend(handles=lines, loc="upper center", ncol=3, fontsize=7 * s,
+        lines.append(matplotlib.lines.Line2D([], [], color="k", lw=1.0, ls="-.",
+                                             label=f"speed-limited floor {floor:.3g} N²·s"))
+        figure.legend(handles=lines, loc="upper center", ncol=4, fontsize=7 * s,
                       frameon=False, handlelength=1.8, columnspacing=1.2,
                       borderaxespad=0.1)
+        # The floor and the command are there from the first frame: the yardsticks.
+        force_ax.axhline(force_command, color="0.3", lw=1.0, ls=":")
+        ise_ax.axhline(floor, color="k", lw=1.0, ls="-.")
         canvas.draw()
         self._background = np.asarray(canvas.buffer_rgba())[..., :3].copy()
-        ax.axhline(force_command, color="0.3", lw=1.0, ls=":")
-        ax.axvline(0.0, color="0.6", lw=0.8)
-        for index, side in enumerate(sides):
-            final = side.final
-            ax.plot(np.asarray(final.t) - final.close_start, final.force,
-                    color=np.array(side.colour) / 255, lw=1.4, ls="-" if index == 0 else "--")
+        force_ax.axvline(0.0, color="0.6", lw=0.8)
+        for side, values, style in zip(sides, ise, styles, strict=True):
+            time = np.asarray(side.final.t) - side.final.close_start
+            force_ax.plot(time, side.final.force, lw=1.4, **style)
+            ise_ax.plot(time, values, lw=1.4, **style)
         canvas.draw()
         self._full = np.asarray(canvas.buffer_rgba())[..., :3].copy()
-        (x0, y0), (x1, y1) = ax.transData.transform([(t0, ax.get_ylim()[0]),
-                                                     (t1, ax.get_ylim()[1])])
-        self._rows = slice(int(np.ceil(height - y1)) + 1, int(np.floor(height - y0)))
-        self._cols = (int(np.ceil(x0)) + 1, int(np.floor(x1)))
-        self._map = (float(x0), float(x1), t0, t1)
+        self._areas = []  # per axes: plot rows, (first, last) columns, time -> column map
+        for ax in (force_ax, ise_ax):
+            (x0, y0), (x1, y1) = ax.transData.transform([(t0, ax.get_ylim()[0]),
+                                                         (t1, ax.get_ylim()[1])])
+            self._areas.append((slice(int(np.ceil(height - y1)) + 1, int(np.floor(height - y0))),
+                                (int(np.ceil(x0)) + 1, int(np.floor(x1))),
+                                (float(x0), float(x1), t0, t1)))
 
     def draw(self, time: float) -> np.ndarray:
-        x0, x1, t0, t1 = self._map
-        column = int(round(x0 + (x1 - x0) * (time - t0) / max(t1 - t0, 1e-12)))
-        first, last = self._cols
         image = self._background.copy()
-        shown = min(max(column, first), last)
-        if column >= first:
-            image[self._rows, first:shown + 1] = self._full[self._rows, first:shown + 1]
-        if first <= column <= last:
-            image[self._rows, column] = (128, 128, 128)
+        for rows, (first, last), (x0, x1, t0, t1) in self._areas:
+            column = int(round(x0 + (x1 - x0) * (time - t0) / max(t1 - t0, 1e-12)))
+            shown = min(max(column, first), last)
+            if column >= first:
+                image[rows, first:shown + 1] = self._full[rows, first:shown + 1]
+            if first <= column <= last:
+                image[rows, column] = (128, 128, 128)
         return image
 
 
@@ -270,9 +285,10 @@ def compare_frames(sides: Sequence[CompareSide], *, width: int, height: int, fps
         raise ValueError("compare_frames: a final grip has no close command to align on")
     first, last = math.ceil(max(starts) * fps - 1e-9), math.floor(min(ends) * fps + 1e-9)
     clock = np.arange(first, last + 1) / fps  # s from the close command, both halves
-    chart = _Chart(sides, width=width, height=layout.chart[1] - layout.chart[0],
+    ise = [hold_ise_so_far(side.final) for side in sides]
+    chart = _Chart(sides, ise, width=width, height=layout.chart[1] - layout.chart[0],
                    span=(float(clock[0]), float(clock[-1])), force_command=force_command,
-                   scale=s)
+                   floor=floor, scale=s)
     top, bottom, _, half_width = layout.scene
     scenes = []
     for side in sides:
@@ -290,7 +306,6 @@ def compare_frames(sides: Sequence[CompareSide], *, width: int, height: int, fps
                 renderer.update_scene(data, camera=camera)
                 frames.append(renderer.render())
         scenes.append(frames)
-    ise = [hold_ise_so_far(side.final) for side in sides]
     header = Image.new("RGB", (width, layout.header[1]), (235, 235, 235))
     _Writer(ImageDraw.Draw(header)).text(
         (width // 2, layout.header[1] // 2), title, size=10.5 * s, bold=True,
