@@ -29,7 +29,7 @@ def compared():
     # Seeded, small: nominal -> soft before iteration 2 of 3. The two final grips open for
     # 0.999 s and 1.063 s before their close commands: a grip-start clock puts them apart.
     return run_compare(JobConfig(object="nominal", change_to="soft", change_at=2,
-                                 iterations=3, particles=3, seed=0))
+                                 iterations=3, particles=3, seed=0), fps=FPS)
 
 
 def _decode(path: str) -> list[np.ndarray]:
@@ -128,7 +128,7 @@ def test_the_video_before_fails_each_check(compared, tmp_path):
     sides = [frames + [frames[-1]] * (length - len(frames)) for frames in sides]
     path = str(tmp_path / "before.mp4")
     write_video(path, [np.concatenate(pair, axis=1) for pair in zip(*sides, strict=True)],
-                fps=30)
+                fps=FPS)
     frames = _decode(path)
     # Its phase badge: the ForcePanel's, in the right third of each half (scene 214 px).
     # (Its top band, above the glyphs: the text starts 3 px in, too little to probe.)
@@ -136,6 +136,8 @@ def test_the_video_before_fails_each_check(compared, tmp_path):
     layout = CompareLayout.for_size(width, height)
     found = problems(frames, half=half, badge=badge, label=layout.label,
                      strip_rows=layout.strip[:2], pad=layout.pad)
+    # The close commands 0.999 s and 1.063 s after each grip's start: frames 10 and 11.
+    assert found[0] == "sync: the close command on frames [10, 11]", found
     kinds = {line.split(":")[0] for line in found}
     assert kinds == {"sync", "labels", "clipping"}, found
     # Its panel's text runs off the left half's right edge ("impe", "closin").
