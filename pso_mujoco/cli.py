@@ -504,6 +504,8 @@ def _outputs(args: argparse.Namespace, stem: str) -> list[str]:
     paths = [os.path.join(args.out, f"{stem}.{ext}") for ext in ("png", "csv", "json", "mp4")]
     if args.summary:
         paths.append(args.summary)
+    if args.compare:
+        paths.append(os.path.join(args.out, f"{stem}-frames.csv"))  # the video's clock
     return paths
 
 
