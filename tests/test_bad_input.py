@@ -133,7 +133,10 @@ TABLE = [
         "ImpedanceParams.m must be finite and > 0, got -1.0"),
     Bad("grip", (*G, "--controller", "fixed", "--impedance", "0.1", "nan", "1"), "--impedance",
         "ImpedanceParams.b must be finite and > 0, got nan"),
-    Bad("grip", (*G, "--compare"), "--compare", "needs a change"),
+    Bad("grip", (*G, "--object", "hard", "--compare"), "--compare",
+        "the default change is to hard, which --object already is"),
+    Bad("grip", (*G, "--compare", "--controller", "fixed"), "--compare",
+        "not with --controller fixed"),
     Bad("grip", (*G, "--compare", *NOMINAL_TO_SOFT, "--summary", "{tmp}/s.json"), "--summary",
         "not with --compare"),
     Bad("grip", (*G, "--object", "sponge", "--change-to", "soft", "--change-at", "1"),
@@ -348,10 +351,6 @@ UNREACHABLE = {
     'pso_mujoco/rigcli.py:main: print: …: error: … #2':
         "not bad input: a rig's refusal or a dead link mid-run, exit 1 "
         '(tests/test_rig.py: a dead link)',
-    'pso_mujoco/cli.py:parse: '
-    'UsageError: argument --compare: compares a tuned con':
-        'dead code: --compare needs a change (checked before), and --controller fixed with a '
-        'change is refused before it',
     'pso_mujoco/studies/grid.py:Study.runs: '
     'StudyError: empty grid: study … has no grids':
         "the study scripts always build one grid (or take a suite's)",
@@ -646,7 +645,7 @@ def test_the_sites_are_found():
     """The scan sees the kinds of site it claims to (and only statements)."""
     keys = [site.key for site in rejection_sites()]
     assert len(keys) == len(set(keys)) > 60
-    for fragment in ("pso_mujoco/cli.py:parse: UsageError: argument --compare: needs",
+    for fragment in ("pso_mujoco/cli.py:parse: UsageError: argument --compare: the def",
                      "pso_mujoco/cliargs.py:_int_at_least: ArgumentTypeError: expected an",
                      "pso_mujoco/cliargs.py:ExitParser.error: SystemExit: 2",
                      "scripts/study.py:_main: print: …: error: …",
