@@ -52,9 +52,8 @@ PACKAGE = os.path.join(ROOT, "pso_mujoco")
 #: The layer of each part of the package: a module may import only its own layer or lower.
 LAYERS = {"atomic": 0, "interrupt": 0, "provenance": 0, "model": 0, "models": 0, "control": 1,
           "firmware": 1, "evaluate": 2, "rig": 2, "tune": 3, "studies": 4, "job": 5, "env": 5,
-          "render": 5, "outputs": 5, "benchmark": 5, "cliargs": 5, "cli": 6, "rigcli": 6,
-          "__main__": 6,
-          "commands": 7}
+          "render": 5, "compare_video": 5, "outputs": 5, "benchmark": 5, "cliargs": 5,
+          "cli": 6, "rigcli": 6, "__main__": 6, "commands": 7}
 PURE = ["pso_mujoco.interrupt", "pso_mujoco.provenance", "pso_mujoco.control",
         "pso_mujoco.control.protocol", "pso_mujoco.control.impedance",
         "pso_mujoco.control.controller", "pso_mujoco.control.servo",
