@@ -1,5 +1,5 @@
 # Two targets a fresh machine needs: `make grip` (the main job) and `make test`.
-# Each creates .venv and installs the package (with its test extra) on first use, from the
+# Each creates .venv and installs the package (with its test and docs extras) on first use, from the
 # locked, tested versions in requirements/locked.txt: a new release upstream changes nothing
 # here until `make lock` takes it on purpose. pyproject.toml keeps the ranges for library
 # users; `make test-newest` (CI) runs the suite on the newest releases they allow, and
@@ -14,12 +14,12 @@ STAMP := $(VENV)/.installed
 LOCK := requirements/locked.txt
 OLDEST := requirements/oldest.txt
 
-.PHONY: grip test lint bench reproduce lock test-newest test-oldest clean
+.PHONY: grip test lint bench reproduce docs lock test-newest test-oldest clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet -c $(LOCK) --upgrade pip
-	$(PY) -m pip install --quiet -c $(LOCK) -e '.[test]'
+	$(PY) -m pip install --quiet -c $(LOCK) -e '.[test,docs]'
 	touch $(STAMP)
 
 grip: $(STAMP)
@@ -36,12 +36,17 @@ bench: $(STAMP)
 reproduce: $(STAMP)
 	$(PY) scripts/reproduce_paper.py
 
+# The documentation site into site/ (make test builds it too, strictly, in
+# tests/test_docs.py; open site/index.html, or run .venv/bin/mkdocs serve).
+docs: $(STAMP)
+	$(PY) -m mkdocs build --strict
+
 # Resolve the newest releases the ranges allow (every extra) into the lock, and the oldest
 # supported MuJoCo into its own; diff them, then pin the summaries under each version
 # (python tests/test_pinned.py in each venv) if they moved.
 lock:
-	bash .ci/lock $(PYTHON) $(LOCK) '.[test,bench]'
-	bash .ci/lock $(PYTHON) $(OLDEST) '.[test]' requirements/oldest.in
+	bash .ci/lock $(PYTHON) $(LOCK) '.[test,bench,docs]'
+	bash .ci/lock $(PYTHON) $(OLDEST) '.[test,docs]' requirements/oldest.in
 
 # The suite on the newest releases (no lock) and on the oldest supported MuJoCo, each in a
 # fresh venv of its own; a failure names the versions that differ from the lock.
@@ -51,4 +56,4 @@ test-oldest:
 	bash .ci/suite .venv-oldest $(PYTHON) $(LOCK) $(OLDEST)
 
 clean:
-	rm -rf $(VENV) .venv-newest .venv-oldest .venv-lock build *.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) .venv-newest .venv-oldest .venv-lock build site *.egg-info .pytest_cache .ruff_cache

@@ -45,7 +45,7 @@ COMMANDS = {
     "identify": Command("identify a plant file (motor, object) from a log",
                         script="identify.py"),
     "record": Command("record an identification log from the testbed", script="record.py"),
-    "realism": Command("what each hardware-realism feature does (docs/realism.md)",
+    "realism": Command("what each hardware-realism feature does (docs/reports/realism.md)",
                        script="realism.py"),
     "reproduce": Command("reproduce the paper's claims, on its plant and on MuJoCo",
                          script="reproduce_paper.py"),

@@ -12,7 +12,7 @@ One run measures:
 
 and writes them as JSON and as a markdown table with the targets (PASS/MISS)::
 
-    python scripts/bench.py                  # writes docs/performance.json and .md
+    python scripts/bench.py                  # writes docs/reports/performance.json and .md
     python scripts/bench.py --quick          # smoke run: prints the table, writes nothing
     python scripts/bench.py --out /tmp/b.json  # also writes /tmp/b.md
     python scripts/bench.py --only rig       # one measurement (here: 24 x 12 through the
@@ -32,7 +32,7 @@ from pso_mujoco.cliargs import ExitParser
 from pso_mujoco.studies.benchmark import FULL, MEASUREMENTS, QUICK, markdown, run, workload, write
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_OUT = ROOT / "docs" / "performance.json"
+DEFAULT_OUT = ROOT / "docs" / "reports" / "performance.json"
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -1,4 +1,4 @@
-"""What each hardware-realism feature does to the paper's controller: docs/realism.md.
+"""What each hardware-realism feature does to the paper's controller: docs/reports/realism.md.
 
 Each variant (``pso_mujoco.studies.realism.VARIANTS``: a plant file of examples/realism/
 with one feature on, or another object) and the paper's plant on the same objects: the
@@ -6,7 +6,7 @@ hybrid controller tuned online by PSO, then one recorded cycle with the best, ov
 A study on the study runner: every run is kept in ``--out`` (default studies/realism/) as
 it finishes, a rerun resumes, ``--backend ray`` runs it on Ray.
 
-    python scripts/realism.py                      # docs/realism.md (5 seeds, 12 x 6)
+    python scripts/realism.py                      # docs/reports/realism.md (5 seeds, 12 x 6)
     python scripts/realism.py --quick              # smoke run: prints the page, writes no docs
     python scripts/realism.py --backend ray        # on an embedded Ray instance
 
@@ -48,7 +48,7 @@ def parser() -> argparse.ArgumentParser:
                    help="1 seed, 3 candidates x 2 iterations: prints the page, writes no docs "
                         "(its runs go to a temporary folder unless --out is given)")
     p.add_argument("--out", type=Path, help="results folder (default studies/realism/)")
-    p.add_argument("--docs", type=Path, help="the page (default docs/realism.md)")
+    p.add_argument("--docs", type=Path, help="the page (default docs/reports/realism.md)")
     p.add_argument("--backend", default="local", help=f"{', '.join(BACKENDS)} (local)")
     p.add_argument("--workers", type=positive_int, default=2,
                    help="local processes, or CPUs of an embedded Ray instance (2)")
@@ -82,7 +82,7 @@ def _main(argv: list[str]) -> Path | None:
     args = parser().parse_args(argv)
     command = " ".join(["python", "scripts/realism.py", *argv])
     study = study_from(args)
-    docs = args.docs or (None if args.quick else ROOT / "docs" / "realism.md")
+    docs = args.docs or (None if args.quick else ROOT / "docs" / "reports" / "realism.md")
     out = args.out
     temporary = None
     if out is None:

@@ -4,7 +4,7 @@ For each seed and each plant: PSO learning at nominal (Fig. 4), the frozen
 nominal-tuned controller after the environment change 1000 → 200 (Fig. 5), the
 adaptive tuner after the same change (Fig. 6), and 1000 → 5000 as an extra row;
 learning with and without bang-bang (safety); log against linear search space.
-Writes ``reproduction.md`` and its figures into ``--out`` (default docs/); a ``--quick``
+Writes ``reproduction.md`` and its figures into ``--out`` (default docs/reports/); a ``--quick``
 smoke run writes nothing unless ``--out`` is given, and prints its claim table.
 
 It is one study on the study runner (``scripts/study.py --suite reproduction`` is the
@@ -14,7 +14,7 @@ RAY_ADDRESS for a cluster). A ``--quick`` run keeps its runs in a temporary fold
 Ctrl-C, SIGINT or SIGTERM stops it within seconds (exit 130, or 143 for SIGTERM), its
 workers with it, every finished task kept and nothing half-written.
 
-    python scripts/reproduce_paper.py                         # full run, into docs/
+    python scripts/reproduce_paper.py                         # full run, into docs/reports/
     python scripts/reproduce_paper.py --quick                 # smoke run: prints, writes nothing
     python scripts/reproduce_paper.py --quick --out /tmp/rep  # smoke run, report in /tmp/rep
     python scripts/reproduce_paper.py --backend ray           # on an embedded Ray instance
@@ -37,7 +37,7 @@ from pso_mujoco.studies.reproduction_study import ReproductionStudy, Settings, r
 from pso_mujoco.studies.runner import BACKENDS, StudyError, load_sessions, run_study
 
 ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_OUT = ROOT / "docs"
+DEFAULT_OUT = ROOT / "docs" / "reports"
 
 
 def parse(argv: list[str] | None) -> tuple[Settings, argparse.Namespace]:

@@ -1,7 +1,7 @@
 """Run a study: a grid of scenario × tuner × controller × seed, resumable, locally or on Ray.
 
-The ready-made suites (--list) include the benchmark (docs/benchmark.md) and the paper's
-reproduction (docs/reproduction.md; scripts/reproduce_paper.py is the same study with its
+The ready-made suites (--list) include the benchmark (docs/reports/benchmark.md) and the paper's
+reproduction (docs/reports/reproduction.md; scripts/reproduce_paper.py is the same study with its
 own flags).
 
 Every run is keyed by its full configuration and written to OUT/runs/KEY.json as it
@@ -11,8 +11,8 @@ report.md (medians, IQR, paired Wilcoxon comparisons over seeds) and the figures
     python scripts/study.py --scenarios nominal,nominal-to-soft --tuners pso,cma \\
         --controllers hybrid,pi --seeds 5 --iterations 6 --particles 8 --out studies/mine
     python scripts/study.py --suite quick                       # a minute on 2 cores
-    python scripts/study.py --suite benchmark                   # docs/benchmark.md
-    python scripts/study.py --suite reproduction                # docs/reproduction.md
+    python scripts/study.py --suite benchmark                   # docs/reports/benchmark.md
+    python scripts/study.py --suite reproduction                # docs/reports/reproduction.md
     python scripts/study.py --suite quick --backend ray         # an embedded Ray instance
     python scripts/study.py --plant examples/gearmotor.toml --scenarios soft --seeds 3
     RAY_ADDRESS=HEAD_NODE:6379 python scripts/study.py --suite benchmark --backend ray
@@ -94,7 +94,7 @@ def parser() -> argparse.ArgumentParser:
                                      "--backend ray)")
     p.add_argument("--docs", type=Path,
                    help="a suite with a docs page (benchmark, reproduction): where it goes "
-                        "(default docs/benchmark.md, docs/)")
+                        "(default docs/reports/benchmark.md, docs/)")
     p.add_argument("--report-only", action="store_true",
                    help="rebuild the outputs from the runs in --out, simulating nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress output")

@@ -173,7 +173,7 @@ def test_the_object_pushes_but_does_not_pull():
 @pytest.mark.parametrize(("form", "params"), [
     ("indirect", ImpedanceParams(m=0.01, b=17.0, k=0.05)),  # kg, N·s/m, N/m at gear 1
     # V·s²/N, V·s/N, V/N: a linear setting below the paper's box, whose m ≥ 0.01 makes
-    # m·ë saturate the drive (docs/reproduction.md).
+    # m·ë saturate the drive (docs/reports/reproduction.md).
     ("direct", ImpedanceParams(m=1e-6, b=1e-3, k=0.1)),
 ])
 def test_evaluator_runs_a_grip_cycle_with_finite_metrics(form, params):

@@ -158,9 +158,9 @@ def test_a_quick_run_writes_nothing_without_out(report, tmp_path, monkeypatch, c
     printed = capsys.readouterr().out
     assert "| claim | paper | ours on the paper's plant | ours on the MuJoCo plant |" in printed
     assert "nothing written" in printed
-    # Without --quick the default folder is still docs/ (of the copy here).
+    # Without --quick the default folder is still docs/reports/ (of the copy here).
     settings, _ = module.parse([])
-    assert settings.out == tmp_path / "docs"
+    assert settings.out == tmp_path / "docs" / "reports"
 
 
 def test_the_report_can_be_rebuilt_from_saved_results(script, report, tmp_path):

@@ -49,7 +49,7 @@ start state, the motor backend and the sampling below move the hold ISE by a
 few per cent (nominal object, nominal optimum: 0.0620 N²·s from the open
 state, 0.0603 from the held state, 0.0630 online, 0.0643 online with the
 native motor, when this was written; scripts/bench.py reports the first three
-in docs/performance.md). Batch mode ranks particles for offline studies; the
+in docs/reports/performance.md). Batch mode ranks particles for offline studies; the
 paper's experiment is online mode.
 
 **Sampling.** After a batch call the sensors are those of its last physics step

@@ -46,7 +46,7 @@ plant keeps the pure integrator V → θ, so the direct form of eq. (2) on the f
 error, ``u = m ë + b ė + k e`` (V), already gives zero steady-state error; the
 indirect form (admittance + position servo, the paper's Sec. I: force loop outside,
 position loop inside) leaves e = k x_r, which the swarm drives to k → 0.01
-(a residual k/(k + K1) of 1e-5). Measured (docs/reproduction.md): the indirect
+(a residual k/(k + K1) of 1e-5). Measured (docs/reports/reproduction.md): the indirect
 form learns one optimum on every seed and re-tunes it after the change (b ∝ K1);
 the direct form's landscape splits between a relay at the k = 1000 V/N bound
 (bang-bang inside the band: lower ISE, nothing to adapt) and a plateau of
@@ -58,7 +58,7 @@ plant (:func:`paper_controller_config`).
 force rises 4.8 N per millisecond at K1 = 1000 (K1·Km·V/(B R + Kb)): it jumps the
 4 N error band within a control tick and the bang-bang overshoots far past it
 whatever (m, b, k) are, so there is little for the swarm to learn
-(docs/reproduction.md). We use :data:`PAPER_SUPPLY_VOLTAGE` = 3 V, the largest
+(docs/reports/reproduction.md). We use :data:`PAPER_SUPPLY_VOLTAGE` = 3 V, the largest
 whole volt at which a full reverse applied at band entry brakes the rotor inside
 the band (:func:`reversal_peak_force`).
 The gap before the object (:data:`OPEN_GAP`) is crossed at that voltage in the

@@ -1,7 +1,7 @@
 """What each hardware-realism feature does to the paper's controller: a study on the runner.
 
 Every *variant* is a plant file (:mod:`pso_mujoco.model.plantfile`; the ones of
-``docs/realism.md`` are in ``examples/realism/``) or the paper's plant, gripping one or
+``docs/reports/realism.md`` are in ``examples/realism/``) or the paper's plant, gripping one or
 more objects. Each run is the study runner's own (:class:`~pso_mujoco.studies.runner.RunConfig`
 with the plant file's text, run by :func:`~pso_mujoco.studies.runner.execute`): the hybrid
 controller tuned online by PSO on that plant and object, then one recorded cycle with the
@@ -10,7 +10,7 @@ winding's temperature where the plant heats. Each key hashes the plant file's te
 edited file is new runs.
 
 :class:`RealismStudy` is a :class:`~pso_mujoco.studies.runner.Definition`: local or Ray,
-resumable, like every study; its page is ``docs/realism.md``
+resumable, like every study; its page is ``docs/reports/realism.md``
 (``python scripts/realism.py``), each variant against the paper's plant on the same
 object and seeds (paired).
 
@@ -66,7 +66,7 @@ class Variant:
                              f"{self.plant!r}: {error.strerror or error}") from None
 
 
-#: The variants of docs/realism.md: each a plant file of examples/realism/ (relative to the
+#: The variants of docs/reports/realism.md: each a plant file of examples/realism/ (relative to the
 #: repository) with the one feature on, or the paper's plant on another object.
 VARIANTS = (
     Variant(name="current limit", plant="examples/realism/current_limit.toml",
@@ -106,8 +106,8 @@ class RealismStudy:
     particles: int = 12  # candidates per iteration
     name: str = "realism"
     description: str = ("Each hardware-realism feature against the paper's plant, the "
-                        "hybrid controller tuned online by PSO (docs/realism.md).")
-    docs: str | None = "docs/realism.md"
+                        "hybrid controller tuned online by PSO (docs/reports/realism.md).")
+    docs: str | None = "docs/reports/realism.md"
     root: str = ""  # where relative plant paths are read from (not part of any key)
 
     def __post_init__(self) -> None:

@@ -461,12 +461,14 @@ whole volt that stays inside it.
 
 ## Regenerate
 
-    .venv/bin/python scripts/reproduce_paper.py            # this file and its figures
-    .venv/bin/python scripts/reproduce_paper.py --quick --out /tmp/reproduction  # smoke run
-    .venv/bin/python -m pytest tests/test_paper_plant.py tests/test_reproduction.py
+```shell
+.venv/bin/python scripts/reproduce_paper.py            # this file and its figures
+.venv/bin/python scripts/reproduce_paper.py --quick --out /tmp/reproduction  # smoke run
+.venv/bin/python -m pytest tests/test_paper_plant.py tests/test_reproduction.py
+```
 
 Flags: `--seeds N` (default 10), `--iterations`, `--particles`, `--adapt-iterations`,
-`--processes` (default 2), `--quick`, `--out DIR` (default `docs/`); `--results FILE`
+`--processes` (default 2), `--quick`, `--out DIR` (default `docs/reports/`); `--results FILE`
 saves the raw results as JSON and `--report-only FILE` rebuilds this page from them.
 
 ## Per seed

@@ -7,7 +7,7 @@ of :class:`Settings`, each keyed by its configuration; each runs
 its figures (:func:`pso_mujoco.studies.reproduction.write_report`). So the reproduction
 runs on local processes or Ray, resumes, and reports progress like every other study:
 
-    python scripts/study.py --suite reproduction             # docs/reproduction.md
+    python scripts/study.py --suite reproduction             # docs/reports/reproduction.md
     python scripts/reproduce_paper.py                        # the same, its own flags
 
 Pure: imports no mujoco until a run runs or the report is written.
@@ -41,7 +41,7 @@ class Settings:
     # best is within 1 % of its 12-iteration value after 4 to 5 on the paper's plant.
     adapt_iterations: int = 8
     processes: int = 2
-    out: Path | None = Path("docs")  # None: write nothing (a --quick run without --out)
+    out: Path | None = Path("docs/reports")  # None: write nothing (a --quick run without --out)
     quick: bool = False
 
     @property
@@ -131,8 +131,8 @@ class ReproductionStudy:
     settings: Settings = Settings()
     name: str = "reproduction"
     description: str = ("The paper's claims on its own plant (eq. 4-6) and on the MuJoCo "
-                        "plant (docs/reproduction.md).")
-    docs: str | None = "docs"  # the report's folder by default, relative to the repository
+                        "plant (docs/reports/reproduction.md).")
+    docs: str | None = "docs/reports"  # the report's folder by default, relative to the repository
 
     def runs(self) -> list[ReproductionRun]:
         s = self.settings

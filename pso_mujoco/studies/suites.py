@@ -3,7 +3,7 @@
 * ``smoke``: the toy plant, every tuner and controller, 2 seeds, a tiny budget (seconds).
 * ``quick``: the MuJoCo plant on nominal and the paper's change, 2 tuners, 2 seeds, a
   tiny budget (a minute on 2 cores).
-* ``benchmark``: ``docs/benchmark.md`` (:func:`write_benchmark`):
+* ``benchmark``: ``docs/reports/benchmark.md`` (:func:`write_benchmark`):
 
   - **tuners**: every tuner with the hybrid controller on every object (soft, nominal,
     hard, sponge), 10 seeds, :data:`BENCH_PARTICLES` × :data:`BENCH_ITERATIONS` online;
@@ -224,8 +224,9 @@ def benchmark_markdown(result, *, command: str) -> str:
               "![learning curves per tuner, in grip cycles](benchmark_learning.png)", "",
               "![ISE against the floor per controller and object](benchmark_floor.png)", "",
               "## Regenerate", "",
-              "    .venv/bin/python scripts/study.py --suite benchmark --out studies/benchmark "
-              "--docs docs/benchmark.md", "",
+              "```shell",
+              ".venv/bin/python scripts/study.py --suite benchmark --out studies/benchmark "
+              "--docs docs/reports/benchmark.md", "```", "",
               "A rerun reuses every finished run in `--out` (`studies/benchmark/runs/`); "
               "`--report-only` rebuilds this page from them without simulating. The table of "
               "every run is `studies/benchmark/results.csv`."]
@@ -389,7 +390,7 @@ def _verdicts(wins, cycles_by, final_by, refs, budget: int, peaks, walls, halves
 
 
 def write_benchmark(result, path: Path, *, command: str) -> Path:
-    """docs/benchmark.md and its two figures beside it."""
+    """docs/reports/benchmark.md and its two figures beside it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tuners = [r for r in result.records if r["status"] == "ok"
@@ -421,9 +422,9 @@ SUITES: dict[str, Definition] = {
                                controllers=("hybrid", "time-optimal"), seeds=(0, 1),
                                iterations=3, particles=4),)),
     "benchmark": Study(
-        name="benchmark", page=write_benchmark, docs="docs/benchmark.md",
+        name="benchmark", page=write_benchmark, docs="docs/reports/benchmark.md",
         description="Every tuner on every object; every controller against the speed-limited "
-                    "floor; the offline optimum per object (docs/benchmark.md).",
+                    "floor; the offline optimum per object (docs/reports/benchmark.md).",
         grids=(
             Grid(scenarios=BENCH_OBJECTS, tuners=TUNERS, controllers=("hybrid",),
                  seeds=BENCH_SEEDS, iterations=BENCH_ITERATIONS, particles=BENCH_PARTICLES),

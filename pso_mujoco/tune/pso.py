@@ -112,7 +112,7 @@ class PSOConfig:
     c2: float = 2.1  # social acceleration constant (pull to global best) [-]
     velocity_divisor: float = 2.0  # |v_d| <= (upper_d - lower_d) / velocity_divisor
     # Search log10 of the parameters (needs lower > 0): the (m, b, k) box spans five decades
-    # and a linear search almost never samples the lowest two (docs/reproduction.md
+    # and a linear search almost never samples the lowest two (docs/reports/reproduction.md
     # measures both). The package's one default: TunerConfig, JobConfig and the study Grid
     # read it from here.
     log_space: bool = True
