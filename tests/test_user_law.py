@@ -113,9 +113,9 @@ def test_a_module_class_law_and_bad_values_go_through_the_jobs_checks():
         pm.grip(out=__file__ + "/under-a-file")
 
 
-def test_the_example_tunes_its_law_and_the_hybrid():
-    run = subprocess.run([sys.executable, "examples/p_law.py"], capture_output=True,
-                         text=True, cwd=ROOT, env=ENV, timeout=300, check=True)
+def test_the_example_tunes_its_law_and_the_hybrid(example_run):
+    run = example_run("p_law.py")  # once per session: tests/test_docs.py runs it too
+    assert run.returncode == 0, run.stderr[-2000:]
     lines = run.stdout.splitlines()
     assert [line.split(":")[0] for line in lines] == ["hybrid", "examples/p_law.py"]
     assert all(float(line.split("ISE ")[1].split()[0]) > 0 for line in lines)
