@@ -1,7 +1,7 @@
 """pso_mujoco: a MuJoCo testbed for the PSO-based adaptive hybrid force controller.
 
 The plant is a lead-screw gripper driven by the PMDC motor of Table I of the
-paper (``shared/paper``); see the README for the physics and the controller.
+paper (``shared/paper``); see docs/ (the site: mkdocs build) for the physics and the controller.
 
 The top level, ``import pso_mujoco as pm``::
 

@@ -2,7 +2,7 @@
 
 Every summary, run record and generated page names them (issue 19): MuJoCo's contact
 solver moves last bits from one release to the next, and the sponge's flexcomp contacts
-amplify those into percent (README, "Tests"). Read from the installed distributions'
+amplify those into percent (docs/testing.md, "Tests"). Read from the installed distributions'
 metadata, so this module imports neither numpy nor mujoco.
 """
 

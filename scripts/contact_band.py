@@ -1,7 +1,7 @@
 """The load cell's reading in the controller's band, both jaw-object interfaces (issue 23).
 
 For each object and frequency: the steady sinusoid of the reading under
-``4 V + 6 V·sin(2πft)`` in contact (pso_mujoco.model.sweep), against the README's F/V
+``4 V + 6 V·sin(2πft)`` in contact (pso_mujoco.model.sweep), against the F/V of docs/physics.md
 (amplitude error, phase error) and against the same F/V under implicit Euler's backward
 difference, on today's contact ("soft") and on contact="implicit". Prints a Markdown table.
 

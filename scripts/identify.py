@@ -1,8 +1,7 @@
 #!/usr/bin/env python3
 """Identify your gripper's plant from a log: motor (R, L, Km, Kb, B, J) and object (K, c).
 
-The log is a CSV with a header row and the columns (README, "Your own gripper:
-identification from a log"):
+The log is a CSV with a header row and the columns (docs/identification.md, "The log"):
   time_s     s    sample time: strictly increasing, uniform period
   voltage_V  V    motor terminal voltage, held to the next sample; > 0 closes the jaw
   current_A  A    armature current; > 0 drives the jaw closed

@@ -4,9 +4,9 @@
 The plant (--plant FILE, default the paper's) grips the object under a rich profile: its own
 position servo tracks steps and a 1-15 Hz chirp of the jaw's travel, first in free motion,
 then pressed into the object (pso_mujoco.evaluate.recording). The log has the columns
-scripts/identify.py reads (time_s, voltage_V, current_A, angle_rad, force_N; README, "Your
-own gripper: identification from a log"), one row per sample, with comment lines that say
-what was recorded.
+scripts/identify.py reads (time_s, voltage_V, current_A, angle_rad, force_N;
+docs/identification.md, "The log"), one row per sample, with comment lines that say what
+was recorded.
 
 Examples:
   python scripts/record.py videos/nominal.csv --noise
@@ -87,8 +87,8 @@ def main(argv: list[str] | None = None) -> int:
                                      ("motor heating", spec.thermal is not None)) if on]
     if realism:  # recorded as asked; identify.py's linear model has none of them
         print(f"record.py: note: the plant has {', '.join(realism)}: recorded as it is; "
-              "identify.py fits an ideal screw and drive (README, 'Identification from a "
-              "log')", file=sys.stderr)
+              "identify.py fits an ideal screw and drive (docs/identification.md)",
+              file=sys.stderr)
     write_log(args.out, log, comments=(
         f"recorded by scripts/record.py from the testbed: plant "
         f"{args.plant or 'the paper (default)'}, object {args.object}, "

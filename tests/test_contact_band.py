@@ -1,4 +1,4 @@
-"""Issue 23: the load cell's reading in the controller's band, against the README's F/V.
+"""Issue 23: the load cell's reading in the controller's band, against the F/V of docs/physics.md.
 
 The sine sweep (open loop, in contact) and a full-voltage reversal at 10 N, on today's
 contact (``contact="soft"``, the default: the test documents its defect) and on the

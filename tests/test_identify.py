@@ -88,7 +88,7 @@ def test_a_noisy_log_gives_every_parameter_within_2_percent(recorded, capsys):
 
 
 def test_the_readme_example_on_the_default_plant_says_what_it_cannot_determine(tmp_path):
-    """README, "Identification from a log": ``record.py LOG --noise`` on the default plant,
+    """docs/identification.md: ``record.py LOG --noise`` on the default plant,
     then ``identify.py LOG``: J is not identifiable (its pole is faster than a 2 kHz log
     resolves), so no plant file and exit 1, with one line. Under MuJoCo 4.2.0 the fit
     drifted J towards 0 off the Jacobian's null direction and its interval overflowed (a

@@ -6,7 +6,7 @@ number of the job's summary (online, native motor with realistic sensors, batch,
 change, the sponge, the fixed and pure-impedance baselines with a fault), every
 iteration's costs, and the reproduction's learning and adaptation records on both plants.
 Wall-clock fields, versions and the settle time are left out (the settle time's two
-definitions were made one on purpose: README, "Settle time").
+definitions were made one on purpose: docs/bring-your-own.md, "Settle time").
 
 * Under a pinned MuJoCo version the run must give its pins **bit for bit**.
 * Under another version (a newer release, before anyone has pinned it) each scenario is
@@ -242,7 +242,7 @@ def test_the_cross_version_comparison_can_fail():
 
 
 def test_the_sponge_moves_by_percent_between_versions():
-    """README, "Tests": the sponge's flexcomp contacts amplify last-bit differences."""
+    """docs/testing.md, "Tests": the sponge's flexcomp contacts amplify last-bit differences."""
     moved, typical = spread(load_pins(), "sponge")
     assert typical > 1e-4
     assert moved["final.ise"] > 1e-3

@@ -299,7 +299,7 @@ def test_encoder_is_rotor_angle_of_the_screw():
                        rtol=1e-12, atol=1e-15)
 
 
-#: s: README, "every object reaches the 10 N command within 1.4 s of closing from the open
+#: s: docs/physics.md, "every object reaches the 10 N command within 1.4 s of closing from the open
 #: gap". Measured at 24 V from rest at the 5 mm gap: soft 1.196 s, nominal 0.328 s, hard
 #: 0.160 s, sponge 0.493 s.
 GRIP_TIME = 1.4

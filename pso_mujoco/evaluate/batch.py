@@ -55,7 +55,7 @@ paper's experiment is online mode.
 **Sampling.** After a batch call the sensors are those of its last physics step
 (as after ``mj_step``): the encoder describes that step's start state, one physics
 step (0.5 ms) old; the load cell is the force of that step, with its voltage in it
-(README, "Sensors"). Online, the encoder is read inside the step and is current, and
+(docs/physics.md, "Sensors"). Online, the encoder is read inside the step and is current, and
 the load cell is the same previous step's force.
 
 **Per-simulation objects.** ``mujoco.batch`` gives simulations their own model

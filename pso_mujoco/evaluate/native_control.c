@@ -30,7 +30,7 @@
  *
  *   1 online: every `ratio` physics steps, sample the load cell and the encoder from
  *     d->sensordata as the callback sees them (the encoder current, the load cell the
- *     previous step's: the force of the step that ends now, README "Sensors"), run one
+ *     previous step's: the force of the step that ends now, docs/physics.md "Sensors"), run one
  *     tick in the scalar runner's order, write d->ctrl; hold between.
  *   2 swarm: the vectorised runner's order (its nan-propagating maxima and its stop code)
  *     and batch mode's sampling, where both readings are those after the previous

@@ -5,7 +5,7 @@ step's actuation. Every ``control_period / timestep`` steps the handler
 samples the load cell and encoder from ``d.sensordata`` (MuJoCo has filled the
 position sensors for the present state, so the encoder is current; the load cell
 holds the previous step's value, the force of the step that ends at the present
-state: README, "Sensors", tests/test_sensor_timing.py), runs one controller tick
+state: docs/physics.md, "Sensors", tests/test_sensor_timing.py), runs one controller tick
 and writes the voltage to ``d.ctrl``; in between the voltage is held.
 ``with InStepControl(plant, tick=...)`` installs the handler for exactly the block, for
 that plant's ``MjData`` only.

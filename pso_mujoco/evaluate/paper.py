@@ -12,7 +12,7 @@ angle of one plant step before the tick, as
 :class:`~pso_mujoco.evaluate.online.InStepControl` does on the MuJoCo plant (whose
 sensors hold the previous physics step; issue 23 found the load cell's to be the
 force of the step ending at the tick, so this is one step more: kept until the
-jaw-object interface's default flips, README "Sensors"): with the default 0.5 ms
+jaw-object interface's default flips, docs/physics.md "Sensors"): with the default 0.5 ms
 step that is the MuJoCo plant's delay; with ``timestep`` equal to the control period it is one
 control tick.
 """

@@ -1,6 +1,6 @@
 """Closed-form models of the gripper: the formulas the simulation is checked against.
 
-Linear lumped model of the README's physics section. Jaw travel q (m), current
+Linear lumped model of the physics section (docs/physics.md). Jaw travel q (m), current
 i (A), voltage V, screw gear N = 2π/lead (rad/m):
 
     L di/dt = V − R i − Kb N q̇                       (armature circuit)

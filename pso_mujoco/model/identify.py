@@ -13,7 +13,7 @@ column         unit  meaning and sign
 ``force_N``    N     load cell; > 0 squeezing the object, about 0 without contact
 =============  ====  =======================================================================
 
-**The model** is the testbed's (README, "Physics"), at the rotor, N = 2π/lead::
+**The model** is the testbed's (docs/physics.md, "Physics"), at the rotor, N = 2π/lead::
 
     L di/dt = V − R i − Kb ω
     Jt dω/dt = Km i − B ω − F/N,        Jt = J + (m_c + m_p·[contact]) / N²

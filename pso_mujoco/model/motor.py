@@ -18,7 +18,7 @@ what MuJoCo's native ``<dcmotor>`` computes. The two differ by Euler's local
 error, at most (h/τ_e)/(2e) of a current step, τ_e = L/R (0.6 % at h = 0.5 ms, as
 the README says); the tests bound it at exactly that and show it halve with h.
 
-**Motor heating** (off by default; README, "Motor drive realism"). The actuator then has
+**Motor heating** (off by default; docs/physics.md, "Motor drive realism"). The actuator then has
 two activations: ``act[adr]`` the winding's temperature rise θ above ambient (K), as
 MuJoCo's ``<dcmotor>`` keeps it, and ``act[adr + 1]`` the current (MuJoCo's force reads
 the last activation). For user dynamics with more than one activation MuJoCo ignores the

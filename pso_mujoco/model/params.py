@@ -50,11 +50,12 @@ __all__ = [
 ]
 
 #: The motor's two backends: the electrical dynamics in ``mjcb_act_dyn`` (``dyntype="user"``)
-#: or MuJoCo's native ``<dcmotor>`` (README, "Physics").
+#: or MuJoCo's native ``<dcmotor>`` (docs/physics.md, "Physics").
 MOTOR_BACKENDS = ("callback", "native")
 
 #: Which code runs the callback backend's motor: C where it builds ("auto"), C or an error
-#: ("c"), or the Python reference ("python"); the two are bit-identical (README, "Physics").
+#: ("c"), or the Python reference ("python"); the two are bit-identical
+#: (docs/physics.md).
 MOTOR_CODES = ("auto", "c", "python")
 
 
@@ -131,7 +132,7 @@ TABLE_I = MotorParams(
 
 @dataclass(frozen=True)
 class DriveParams:
-    """Lead screw and supply: the design choices argued in the README's physics section."""
+    """Lead screw and supply: the design choices argued in the physics section (docs/physics.md)."""
 
     lead: float  # m of carriage travel per screw revolution
     supply_voltage: float  # V, the bang-bang amplitude ±V and the drive's limit
@@ -154,7 +155,7 @@ class DriveParams:
         return motor.stall_torque(self.supply_voltage) * self.gear
 
 
-#: 50 mm lead, 24 V supply: 46.6 mm/s no-load, 151 N stall (README, "Physics").
+#: 50 mm lead, 24 V supply: 46.6 mm/s no-load, 151 N stall (docs/physics.md, "Physics").
 DEFAULT_DRIVE = DriveParams(lead=0.050, supply_voltage=24.0)
 
 #: Load-cell rating of the paper's experiment: 15 kg (USB30 PARCELL) × 9.80665 m/s².
@@ -176,7 +177,7 @@ OPEN_POSITION = 0.005
 
 @dataclass(frozen=True)
 class SimParams:
-    """Integration settings (README, "Physics": why these)."""
+    """Integration settings (docs/physics.md, "Physics": why these)."""
 
     timestep: float  # s, physics step
     integrator: str  # MuJoCo integrator name
@@ -191,7 +192,7 @@ class SimParams:
 #: 0.5 ms steps: 30 per electrical time constant, two per 1 kHz control period. MuJoCo's
 #: Euler integrator treats joint (and reflected screw) damping implicitly, which is what
 #: the 0.1 ms mechanical pole needs; unlike implicitfast it adds no velocity derivative of
-#: the native dcmotor's force, so the two motor backends integrate alike (README, Physics).
+#: the native dcmotor's force, so the two motor backends integrate alike (docs/physics.md).
 DEFAULT_SIM = SimParams(timestep=5e-4, integrator="euler")
 
 
@@ -285,7 +286,7 @@ def spring_joint(obj: ObjectParams) -> tuple[float, float, tuple[float, float]]:
 #: treats the dashpot (joint damping) implicitly, so the node's fast mode c1/m (2.5e8 1/s on
 #: the gel) is stable (at steps under 2τ). The node's only trace is m·s² in m·s² + c1·s + K1: it
 #: shortens the relaxation time by m·K1/c1², 8e-9 on the gel (0.8 % even at 1 kg; the
-#: Euler step's own error on it is −h/(2τ), −0.05 % at 0.5 ms). README, "Design choices";
+#: Euler step's own error on it is −h/(2τ), −0.05 % at 0.5 ms). docs/physics.md, "Design choices";
 #: tests/test_viscoelastic.py.
 MAXWELL_NODE_MASS = 1e-6
 
@@ -411,7 +412,8 @@ class CurrentLimit:
 
     The callback backend clamps the current itself (MuJoCo's ``actrange`` on the current
     activation, or the callback with motor heating on); the native ``<dcmotor>`` has only a
-    torque clamp, its ``saturation`` (README, "Motor drive realism"). At stall the jaw force
+    torque clamp, its ``saturation`` (docs/physics.md, "Motor drive realism").
+    At stall the jaw force
     is ``N·Km·min(I_max, V/R)``, N = 2π/lead.
     """
 
@@ -433,7 +435,7 @@ class ThermalParams:
         R(T) = R0·(1 + α (T − T0)),  C_th dT/dt = i² R(T) − (T − T_amb)/R_th
 
     with R0 the motor's resistance (MotorParams.resistance, at T0). MuJoCo's ``<dcmotor>``
-    ``thermal`` model, whose state is the rise T − T_amb (README, "Motor drive realism").
+    ``thermal`` model, whose state is the rise T − T_amb (docs/physics.md, "Motor drive realism").
     The values are the user's (a datasheet's winding-to-ambient thermal resistance and
     winding time constant); there is no default motor to take them from.
     """
@@ -628,7 +630,7 @@ class ScrewParams:
     cut it holds any load. A datasheet gives η_f (often with "self-locking" or a back-drive
     efficiency), or the thread (lead, mean diameter, the nut's friction coefficient):
     :meth:`from_thread`. Backlash δ is a dead zone between nut and carriage: the carriage
-    moves ±δ/2 about the nut and the nut transmits no force across it. README, "Lead-screw
+    moves ±δ/2 about the nut and the nut transmits no force across it. docs/physics.md, "Lead-screw
     friction and backlash".
     """
 
@@ -713,7 +715,8 @@ IDEAL_SCREW = ScrewParams()
 
 # --- issue 21: the servo a plant file may ask for, and the rig's moving mass ------------------
 #: kg, the moving mass at the jaw: carriage block, nut and moving jaw (models/gripper.xml's
-#: carriage_block). The servo design reflects it to the rotor as m/N² (README, "Inner-loop
+#: carriage_block). The servo design reflects it to the rotor as m/N²
+#: (docs/controller.md, "Inner-loop
 #: gains").
 MOVING_MASS = 0.1
 
@@ -821,7 +824,8 @@ __all__ += ["PAPER_RIG", "RigParams", "SPRING_CONTACT_TRAVEL", "STROKE"]
 # Kept in one section of its own (a teammate edits the [rig] part of this file concurrently).
 #
 # Measured (pso_mujoco.model.sweep, tests/test_contact_band.py; nominal, 0.5 ms step, the
-# reading against the README's F/V): with MuJoCo's Euler integrator the jaw-object contact is
+# reading against the F/V of docs/physics.md):
+# with MuJoCo's Euler integrator the jaw-object contact is
 # the compliant element in the controller's band (10 Hz -5.2 %, 25 Hz -21.5 %/+13 deg, 50 Hz
 # +10.7 %/+52 deg; a ±24 V relay through the hold throws the pad off the jaw). The cause is
 # the integrator, not the contact's stiffness: Euler solves the constraint forces in the

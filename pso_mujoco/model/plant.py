@@ -265,7 +265,7 @@ class Plant(callbacks.CallbackScope):
     def current(self) -> float:
         """Armature current (A): the motor actuator's (last) activation. On the native
         backend with a current limit, the dcmotor's current, which its torque clamp does not
-        limit (README, "Motor drive realism")."""
+        limit (docs/physics.md, "Motor drive realism")."""
         return float(self.data.act[self._act])
 
     @property

@@ -21,11 +21,11 @@ inner servo's target or gains, :class:`~pso_mujoco.model.params.ServoParams`), `
 :class:`~pso_mujoco.model.params.RigParams`, the paper's by default) and
 ``[objects.NAME]`` are optional. :func:`plausibility` warns of valid but implausible plants;
 :func:`format_key` writes a key as the reader reads it back (the one format definition).
-README, "Your own gripper: the plant file", documents the format;
+docs/plant-file.md, "Your own gripper: the plant file", documents the format;
 ``examples/paper.toml`` is the default plant written out.
 
 **The step rule.** The literal Euler current update needs 30 physics steps per electrical
-time constant L/R (0.6 % error; README, "Design choices"), and the controller's 1 ms
+time constant L/R (0.6 % error; docs/physics.md, "Design choices"), and the controller's 1 ms
 period must be a whole number of steps. With no ``timestep`` the step is automatic: the
 largest 1 ms / n (n whole) with at most L/R / 30, 0.5 ms for the paper's motor. A given
 ``timestep`` that breaks either rule is an error that says what is allowed.
@@ -87,10 +87,10 @@ __all__ = [
 CONTROL_PERIOD = 1e-3
 
 #: Physics steps per electrical time constant L/R the literal Euler current update needs
-#: (0.6 % error on a current step; README, "Design choices").
+#: (0.6 % error on a current step; docs/physics.md, "Design choices").
 STEPS_PER_ELECTRICAL_TIME_CONSTANT = 30
 
-#: The integrators a plant file may name: MuJoCo's Euler (the default, README "Design
+#: The integrators a plant file may name: MuJoCo's Euler (the default, docs/physics.md "Design
 #: choices") and the two implicit ones. RK4 diverges on the reflected screw damping.
 INTEGRATORS = ("euler", "implicitfast", "implicit")
 
@@ -174,7 +174,7 @@ _SENSORS = {
     "encoder_counts": _Key("int", required=False, zero=True),  # per rev, 0: exact angle
 }
 #: The kinds of object a plant file's [objects.NAME] may be: a spring pad, or a viscoelastic
-#: pad (a standard linear solid, ObjectParams kind "sls"; README, "Design choices").
+#: pad (a standard linear solid, ObjectParams kind "sls"; docs/physics.md, "Design choices").
 OBJECT_FILE_KINDS = ("spring", "sls")
 
 _OBJECT = {
@@ -203,7 +203,7 @@ _SCREW = {
     "backlash": _Key("backlash", required=False, zero=True, high=MAX_BACKLASH),  # δ
 }
 #: The inner position servo (ServoParams): a target placed on the full-order model, or the
-#: gains as given (README, "Inner-loop gains"); left out: the automatic design.
+#: gains as given (docs/controller.md, "Inner-loop gains"); left out: the automatic design.
 _SERVO = {
     "bandwidth": _Key("angular_frequency", required=False),  # ωn of the placed pair
     "damping_ratio": _Key("number", required=False),  # ζ, in (0, 1)

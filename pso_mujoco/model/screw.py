@@ -33,7 +33,7 @@ constraint force, as last step), M̃ = M + h·D the Euler integrator's effective
 returns it clamped to the interval: it sticks (v = 0 exactly, to rounding, when the load
 has not changed) or it slides with the friction at the bound that opposes the motion. The
 carriage's inertia does not load the thread (without backlash; with backlash the coupling
-force includes it). README, "Lead-screw friction and backlash", gives the closed forms the
+force includes it). docs/physics.md, "Lead-screw friction and backlash", gives the closed forms the
 tests check.
 
 **Order.** MuJoCo computes actuator forces in index order, so the motor's (an earlier

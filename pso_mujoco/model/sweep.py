@@ -1,4 +1,4 @@
-"""The load-cell reading in the controller's band, against the README's transfer function.
+"""The load-cell reading in the controller's band, against the transfer function of docs/physics.md.
 
 A sine sweep of the open-loop plant in contact (issue 23): the jaw closes at full voltage
 into the object, then the voltage is ``bias + amplitude·sin(2πf·t)``; the steady sinusoid
@@ -61,7 +61,7 @@ def _lumped(plant: Plant) -> LumpedPlant:
 
 
 def closed_form_force(plant: Plant, frequency: float) -> complex:
-    """N/V: the README's F/V at 2πf·j for ``plant``'s motor, drive and spring object, with
+    """N/V: the F/V of docs/physics.md at 2πf·j for ``plant``'s motor, drive and spring object, with
     the zero-order hold's delay h/2 and the reading taken at the end of the step (h):
     e^(jωh/2) ahead of the sine sampled at the step's start."""
     tf = _lumped(plant).force_per_voltage()
@@ -71,7 +71,7 @@ def closed_form_force(plant: Plant, frequency: float) -> complex:
 
 
 def backward_difference_force(plant: Plant, frequency: float) -> complex:
-    """N/V: the README's F/V as one-step implicit Euler integrates it, at 2πf·j.
+    """N/V: the F/V of docs/physics.md as one-step implicit Euler integrates it, at 2πf·j.
 
     The same transfer function with every mechanical s (the jaw's and the pad's velocity
     and acceleration) replaced by the backward difference (1 − e^(−sh))/h, the current's s

@@ -4,7 +4,7 @@ contact for a MATLAB user (issue 21, item 4; ``scripts/plant.py``).
 :func:`derived` gives the stall force, free speed, time constants, the chosen step, the
 servo's gains, poles and margins, the force limit and the speed-limited floor of every
 object the plant can grip. :func:`linearised` gives the model in contact with one spring
-object, as README "Physics" writes it (states: the current i A, the squeeze q m measured
+object, as docs/physics.md "Physics" writes it (states: the current i A, the squeeze q m measured
 from first contact, the jaw speed v m/s; the pad moves with the jaw)::
 
     L di/dt = V − R i − Kb N v

@@ -18,7 +18,7 @@
  *     dynprm[PSO_SLOT_STEP] h (s), read once on install           cleared on removal
  *     dynprm[PSO_SLOT_DECAY] e^(-h R/L), exact only, from Python's math.exp
  *
- * Motor heating (off by default; README, "Motor drive realism"): the actuator then has two
+ * Motor heating (off by default; docs/physics.md, "Motor drive realism"): the actuator then has two
  * activations, act[adr] = the winding's temperature rise theta above ambient (K) and
  * act[adr+1] = i (MuJoCo's force reads the last one), and MuJoCo ignores the return value:
  * the callback writes both act_dot itself (MuJoCo's engine_forward.c, user dynamics with

@@ -95,7 +95,7 @@ double pso_hal_angle(void) {
 void pso_hal_drive(double voltage) {
   /* duty = |V| / supply on the bridge's PWM, direction from the sign; 0 V: both low sides
    * on (brake) or the enable low (coast): the lead screw self-locks or back-drives either
-   * way (README, "Realism"). */
+   * way (docs/physics.md, "Realism"). */
   const double duty = fabs(voltage) / SUPPLY_V;
   (void)duty; /* TIMz->CCR1 = (uint32_t)(duty * TIMz->ARR + 0.5); direction pin = V < 0 */
 }
