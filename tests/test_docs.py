@@ -156,10 +156,17 @@ def test_the_site_builds_strictly_offline(tmp_path):
     assert run.returncode == 0, run.stderr[-4000:]
     assert (tmp_path / "site" / "api" / "index.html").is_file()
     api = (tmp_path / "site" / "api" / "index.html").read_text()
+    import importlib.util
+
     import pso_mujoco
 
-    for name in pso_mujoco.__all__[1:]:
-        assert f'{pso_mujoco._WHERE[name]}.{name}"' in api, name
+    spec = importlib.util.spec_from_file_location("mkdocs_hooks", ROOT / "mkdocs_hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    entries = hooks.top_level_entries()
+    assert len(entries) == len(pso_mujoco.__all__) - 1  # every name but __version__
+    for entry in entries:
+        assert f'id="{entry}"' in api, f"the API reference has no entry for {entry}"
 
 
 def _flat_keys(value, prefix: str = "") -> set[str]:

@@ -340,8 +340,8 @@ def test_the_summary_says_which_hardware_realism_the_plant_turns_on(tmp_path, ca
     realism = os.path.join(ROOT, "examples", "realism")
     plant = tmp_path / "all.toml"
     heating = open(os.path.join(realism, "heating.toml")).read()
-    plant.write_text(heating.replace('supply_voltage = "24 V"               # docs/physics.md, "Design '
-                                     'choices"',
+    plant.write_text(heating.replace('supply_voltage = "24 V"               '
+                                     '# docs/physics.md, "Design choices"',
                                      'supply_voltage = "24 V"\ncurrent_limit = "5 A"')
                      + '\n[screw]\nfriction_coefficient = 0.15\nmean_diameter = "12 mm"\n'
                        'backlash = "0.2 mm"\n')
