@@ -86,7 +86,7 @@ class Settings:
     # best is within 1 % of its 12-iteration value after 4 to 5 on the paper's plant.
     adapt_iterations: int = 8
     processes: int = 2
-    out: Path | None = Path("docs")  # None: write nothing (a --quick run without --out)
+    out: Path | None = Path("docs/reports")  # None: write nothing (a --quick run without --out)
     quick: bool = False
 
     @property
@@ -493,12 +493,14 @@ whole volt that stays inside it.
 
 ## Regenerate
 
-    .venv/bin/python scripts/reproduce_paper.py            # this file and its figures
-    .venv/bin/python scripts/reproduce_paper.py --quick --out /tmp/reproduction  # smoke run
-    .venv/bin/python -m pytest tests/test_paper_plant.py tests/test_reproduction.py
+```shell
+.venv/bin/python scripts/reproduce_paper.py            # this file and its figures
+.venv/bin/python scripts/reproduce_paper.py --quick --out /tmp/reproduction  # smoke run
+.venv/bin/python -m pytest tests/test_paper_plant.py tests/test_reproduction.py
+```
 
 Flags: `--seeds N` (default 10), `--iterations`, `--particles`, `--adapt-iterations`,
-`--processes` (default 2), `--quick`, `--out DIR` (default `docs/`); `--results FILE`
+`--processes` (default 2), `--quick`, `--out DIR` (default `docs/reports/`); `--results FILE`
 saves the raw results as JSON and `--report-only FILE` rebuilds this page from them.
 
 ## Per seed

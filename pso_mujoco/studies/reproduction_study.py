@@ -7,7 +7,7 @@ of :class:`Settings`, each keyed by its configuration; each runs
 its figures (:func:`pso_mujoco.studies.reproduction.write_report`). So the reproduction
 runs on local processes or Ray, resumes, and reports progress like every other study:
 
-    python scripts/study.py --suite reproduction             # docs/reproduction.md
+    python scripts/study.py --suite reproduction             # docs/reports/reproduction.md
     python scripts/reproduce_paper.py                        # the same, its own flags
 
 Pure: imports no mujoco until a run runs or the report is written. It sits above
@@ -100,8 +100,8 @@ class ReproductionStudy:
     settings: Settings = Settings()
     name: str = "reproduction"
     description: str = ("The paper's claims on its own plant (eq. 4-6) and on the MuJoCo "
-                        "plant (docs/reproduction.md).")
-    docs: str | None = "docs"  # the report's folder by default, relative to the repository
+                        "plant (docs/reports/reproduction.md).")
+    docs: str | None = "docs/reports"  # the report's folder by default, relative to the repository
 
     def runs(self) -> list[ReproductionRun]:
         s = self.settings
