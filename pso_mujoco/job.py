@@ -316,6 +316,8 @@ class JobResult:
     motor_code: str | None = None  # the callback motor's code, "c" or "python" (None: native)
     control_code: str | None = None  # the controller's code, "c" or "python" (the learning's)
     screw_code: str | None = None  # the screw friction's code, "c" or "python" (None: none)
+    # the jaw-object interface the final grip's plant ran (scene.resolve_contact; None: a rig)
+    contact: str | None = None
 
 
 #: Called as the job goes: ("iteration", its report) after each tuning iteration, then
@@ -382,6 +384,7 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
         sim_time = batch_time + plant.time
         model = plant.model
         motor_code, screw_code = plant.motor_code, plant.screw_code
+        contact = plant.config.contact
     recoveries = [r.as_dict() for r in recoveries + final_recoveries]
     return JobResult(
         config=config, reports=reports, best=best, final=final,
@@ -393,6 +396,7 @@ def run_job(config: JobConfig, *, progress: Progress | None = None,
         faults=injector.report() if injector is not None else [], recoveries=recoveries,
         true_peak_force=injector.peak_force if injector is not None else None,
         motor_code=motor_code, control_code=codes[0], screw_code=screw_code,
+        contact=contact,
     )
 
 

@@ -262,3 +262,19 @@ def test_implicit_interface_is_stable_at_the_closed_end_stop_with_no_object():
             assert plant.state_finite and not any(w.number for w in plant.data.warning)
             assert plant.jaw_position == pytest.approx(stop, abs=1e-3)
             assert plant.contact_force == 0.0
+
+
+def test_the_job_summary_names_the_interface_it_ran():
+    """The summary's "contact": the default interface on a spring object, Euler on the
+    sponge (resolve_contact's rule), and a plant file's [simulation] contact."""
+    from pso_mujoco.job import JobConfig, run_job
+    from pso_mujoco.model.plantfile import PlantSpec
+    from pso_mujoco.outputs import summary
+
+    def contact(**options) -> str:
+        result = run_job(JobConfig(controller="fixed", final_hold=0.2, **options))
+        return summary(result, video=None, figure="")["contact"]
+
+    assert contact(object="nominal") == "implicit"
+    assert contact(object="sponge") == "soft"
+    assert contact(object="nominal", plant=PlantSpec(contact="soft")) == "soft"
