@@ -34,6 +34,8 @@ from pso_mujoco.tune.pso import PSOConfig
 from pso_mujoco.tune.tuner import OnlineTuner, TunerConfig
 
 WALL = {"wall_time_s", "realtime_factor", "figure", "trace"}
+# The host cannot know a rig's physics: its summary's "contact" is null (docs/job.md)
+LOCAL = WALL | {"contact"}
 
 
 def test_rig_tune_gives_the_in_process_summary(tmp_path, capsys):
@@ -43,8 +45,9 @@ def test_rig_tune_gives_the_in_process_summary(tmp_path, capsys):
                         *small]) == 0
     a, b = (json.loads((tmp_path / d / "soft.json").read_text()) for d in "ab")
     assert a.keys() == b.keys()
-    assert {k: v for k, v in a.items() if k not in WALL} == {
-        k: v for k, v in b.items() if k not in WALL}
+    assert {k: v for k, v in a.items() if k not in LOCAL} == {
+        k: v for k, v in b.items() if k not in LOCAL}
+    assert (a["contact"], b["contact"]) == ("implicit", None)
     assert a["control_code"] == "c" and a["iterations"] == 2
     assert (tmp_path / "a" / "soft.csv").read_bytes() == (tmp_path / "b" / "soft.csv").read_bytes()
     assert (tmp_path / "b" / "soft.png").stat().st_size > 0
