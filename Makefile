@@ -12,6 +12,9 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 LOCK := requirements/locked.txt
+# The suite on every core (pytest-xdist), a test file to a worker: the tests of one file
+# share their module's fixtures and caches; PYTEST_PARALLEL= runs it in one process.
+export PYTEST_PARALLEL ?= -n auto --dist loadfile
 OLDEST := requirements/oldest.txt
 
 .PHONY: grip test lint bench reproduce docs lock test-newest test-oldest clean
@@ -27,7 +30,7 @@ grip: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m ruff check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q $(PYTEST_PARALLEL)
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -c $(LOCK) -e '.[bench]'  # the LTI peer: python-control, pyswarms

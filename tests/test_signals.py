@@ -166,8 +166,11 @@ def _half_written(folder: Path) -> list[Path]:
 
 
 def _records(out: Path) -> dict[str, int]:
-    """A study's finished runs: file name -> modification time (ns)."""
-    return {path.name: path.stat().st_mtime_ns for path in (out / "runs").glob("*.json")}
+    """A study's finished runs: file name -> modification time (ns). Not the atomic
+    writer's ".tmp-*.json" (a record being written; it becomes a run's file by a rename
+    with its mtime, so counting it made the snapshot race the rename: seen once in CI)."""
+    return {path.name: path.stat().st_mtime_ns for path in (out / "runs").glob("*.json")
+            if not path.name.startswith(".")}
 
 
 def _script(name: str):
@@ -399,7 +402,8 @@ def _sleep(seconds: float) -> float:
 def test_a_signal_in_a_critical_section_is_raised_at_its_end_and_once():
     from pso_mujoco.interrupt import Terminated, deferred, exit_code, stoppable
 
-    finished = []
+    before = signal.getsignal(signal.SIGTERM)  # SIG_DFL, or a handler an in-process ray.init
+    finished = []                               # of an earlier test in this process left
     with pytest.raises(Terminated) as raised, stoppable():
         with deferred():
             os.kill(os.getpid(), signal.SIGTERM)
@@ -417,7 +421,7 @@ def test_a_signal_in_a_critical_section_is_raised_at_its_end_and_once():
             assert exit_code(interrupt) == 130  # the first signal's status
         else:
             pytest.fail("SIGINT did not interrupt")
-    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # handlers put back
+    assert signal.getsignal(signal.SIGTERM) == before  # handlers put back
 
 
 def test_a_command_run_with_sigint_ignored_keeps_it_ignored():
