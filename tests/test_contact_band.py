@@ -57,8 +57,9 @@ def test_implicit_interface_is_the_documented_physics_under_implicit_euler_to_50
     (sweep.backward_difference_force): within 1 % and 0.5 deg from 1 to 50 Hz (measured at
     most 0.62 %, 0.17 deg with scripts/contact_band.py; hard's -0.4 % at every frequency is
     the contact's own remaining series compliance, 5000 N/m against some 1.2e6 N/m). So what
-    is left against the continuous closed form at 50 Hz (+3..4 %) is the integrator's first-order error, not
-    the contact; today's contact misses this discrete form as it misses the continuous one."""
+    is left against the continuous closed form at 50 Hz (+3..4 %) is the integrator's
+    first-order error, not the contact; the soft contact misses this discrete form as it
+    misses the continuous one."""
     for frequency in (1.0, 10.0, 25.0, 50.0):
         response, discrete = _measured(obj, frequency, "implicit")
         ratio = response.gain / discrete
